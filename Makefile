@@ -1,0 +1,38 @@
+# The two commands a newcomer needs (see README.md):
+#   make course   set everything up and open the course in JupyterLab
+#   make test     set everything up if needed and run every test
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: course test setup lint exercises gallery clean
+
+$(STAMP): environment.lock pyproject.toml
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "minisac needs Python 3.11, found " + sys.version' \
+	  || { echo "Python 3.11 is required: set PYTHON=/path/to/python3.11"; exit 1; }
+	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade "pip>=23.2"
+	$(BIN)/python -m pip install --quiet -r environment.lock
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python -m ipykernel install --user --name minisac --display-name "Python (minisac)"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+course: setup
+	MUJOCO_GL=egl $(BIN)/jupyter lab notebooks/00_setup_check.ipynb
+
+test: setup
+	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/
+	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest --nbval notebooks/ -p no:cacheprovider
+
+lint: setup
+	$(BIN)/ruff check minisac tests
+	$(BIN)/ruff format --check minisac tests
+
+exercises: setup
+	$(BIN)/python -m minisac.exercises build
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis
