@@ -1,0 +1,239 @@
+"""Command line: ``python -m minisac <verb> ...`` (also installed as ``minisac``).
+
+Verbs live in :data:`COMMANDS`: each entry maps a name to ``(add_arguments, run)``. To add a
+verb, write those two functions and call :func:`register` (see ``train`` and ``evaluate``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+
+COMMANDS: dict[str, tuple[Callable, Callable, str]] = {}
+
+
+def register(name: str, add_arguments: Callable, run: Callable, help: str) -> None:
+    """Add a subcommand: ``add_arguments(parser)`` declares it, ``run(args) -> int`` runs it."""
+    COMMANDS[name] = (add_arguments, run, help)
+
+
+# ----------------------------------------------------------------------------------------------
+# train
+# ----------------------------------------------------------------------------------------------
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def _tau(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(
+            f"tau must lie in (0, 1] (1 = no target network), got {text!r}"
+        )
+    return value
+
+
+def _alpha(text: str):
+    from minisac.sac import parse_alpha
+
+    try:
+        return parse_alpha(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _env_kwargs(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise argparse.ArgumentTypeError(f"--env-kwargs must be a JSON object: {err}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("--env-kwargs must be a JSON object, e.g. '{\"a\": 1}'")
+    return value
+
+
+def add_train_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--env", required=True, help="Gymnasium id, e.g. Pendulum-v1")
+    p.add_argument("--steps", required=True, type=_positive_int, help="environment steps")
+    p.add_argument("--seed", type=_non_negative_int, default=0)
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument(
+        "--learning-starts",
+        type=_non_negative_int,
+        default=10_000,
+        help="random-action warm-up steps before learning (default 10000)",
+    )
+    p.add_argument("--her", action="store_true", help="HER 'future' relabelling (goal envs)")
+    p.add_argument("--her-k", type=_positive_int, default=4)
+    p.add_argument("--alpha", type=_alpha, default="auto", help="'auto' or a fixed float")
+    p.add_argument("--target-entropy", type=float, default=None, help="default −dim(A)")
+    p.add_argument("--tau", type=_tau, default=0.005, help="1 = no target network")
+    p.add_argument("--gamma", type=float, default=0.99)
+    p.add_argument("--single-critic", action="store_true")
+    p.add_argument("--batch-size", type=_positive_int, default=256)
+    p.add_argument("--buffer-size", type=_positive_int, default=1_000_000)
+    p.add_argument("--lr", type=float, default=3e-4, help="learning rate of all three")
+    p.add_argument("--hidden", type=_positive_int, nargs="+", default=[256, 256])
+    p.add_argument("--updates-per-step", type=_positive_int, default=1)
+    p.add_argument(
+        "--eval-every",
+        type=_non_negative_int,
+        default=10_000,
+        help="steps between evaluations (0: only at the end)",
+    )
+    p.add_argument("--eval-episodes", type=_positive_int, default=10)
+    p.add_argument("--checkpoint-every", type=_positive_int, default=10_000)
+    p.add_argument("--save-buffer", action="store_true", help="also checkpoint the buffer")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+    p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads")
+    p.add_argument("--env-kwargs", type=_env_kwargs, default={}, help="JSON passed to gym.make")
+    p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+
+
+def resolve_device(name: str) -> str:
+    import torch
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available; use --device cpu.")
+    return name
+
+
+def config_from_args(args: argparse.Namespace):
+    from minisac.sac import SACConfig
+    from minisac.train import TrainConfig
+
+    sac = SACConfig(
+        hidden=tuple(args.hidden),
+        actor_lr=args.lr,
+        critic_lr=args.lr,
+        alpha_lr=args.lr,
+        batch_size=args.batch_size,
+        buffer_size=args.buffer_size,
+        tau=args.tau,
+        gamma=args.gamma,
+        updates_per_step=args.updates_per_step,
+        learning_starts=args.learning_starts,
+        alpha=args.alpha,
+        target_entropy=args.target_entropy,
+        n_critics=1 if args.single_critic else 2,
+        device=resolve_device(args.device),
+    )
+    return TrainConfig(
+        env_id=args.env,
+        steps=args.steps,
+        seed=args.seed,
+        out=args.out,
+        her=args.her,
+        her_k=args.her_k,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        checkpoint_every=args.checkpoint_every,
+        save_buffer=args.save_buffer,
+        torch_threads=args.threads,
+        progress_bar=False if args.no_progress else None,
+        env_kwargs=args.env_kwargs,
+        sac=sac,
+    )
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from minisac.train import train
+
+    config = config_from_args(args)
+    result = train(config, resume=args.resume, command=["python", "-m", "minisac", *sys.argv[1:]])
+    print(
+        json.dumps(
+            {k: result[k] for k in ("run_dir", "status", "step")}
+            | {
+                "final_eval": {
+                    k: v for k, v in (result["final_eval"] or {}).items() if k != "returns"
+                }
+            }
+        )
+    )
+    return 0 if result["status"] == "finished" else 130
+
+
+# ----------------------------------------------------------------------------------------------
+# evaluate
+# ----------------------------------------------------------------------------------------------
+def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", help="a run folder written by `minisac train`")
+    p.add_argument("--episodes", type=_positive_int, default=10)
+    p.add_argument(
+        "--seed",
+        type=_non_negative_int,
+        default=None,
+        help="default: the seed the run's evaluations used",
+    )
+    p.add_argument("--video", default=None, help="FILE.mp4 or FILE.gif (offscreen render)")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from minisac.train import evaluate
+
+    torch.set_num_threads(1)
+    result = evaluate(
+        args.run_dir,
+        episodes=args.episodes,
+        seed=args.seed,
+        video=args.video,
+        device=resolve_device(args.device),
+    )
+    keys = ("episodes", "mean_return", "std_return", "success_rate", "mean_length")
+    print(json.dumps({k: result[k] for k in keys}))
+    return 0
+
+
+register("train", add_train_arguments, run_train, "train SAC and write a run folder")
+register("evaluate", add_evaluate_arguments, run_evaluate, "evaluate a run folder")
+
+
+# ----------------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="minisac", description="minisac: Soft Actor-Critic")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (add_arguments, _, help_text) in COMMANDS.items():
+        add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _, run, _ = COMMANDS[args.command]
+    try:
+        return run(args)
+    except ValueError as err:
+        parser.exit(2, f"minisac {args.command}: error: {err}\n")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
