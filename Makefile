@@ -25,7 +25,7 @@ course: setup
 
 test: setup
 	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/
-	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest --nbval notebooks/ -p no:cacheprovider
+	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest --nbval notebooks/ --nbval-current-env --nbval-sanitize-with notebooks/nbval_sanitize.cfg -p no:cacheprovider
 
 lint: setup
 	$(BIN)/ruff check minisac tests
