@@ -508,6 +508,7 @@ Q_path = np.array(hist.Q).reshape(len(hist.Q), -1)  # (iterations + 1, S * A)
 
 fig, ax = plt.subplots(figsize=(5.5, 3.4))
 ax.plot(Q_path, "-o", ms=3, lw=1, color="tab:blue", alpha=0.6)
+ax.set_xticks(range(len(hist.Q)))
 ax.set_xlabel("iteration $k$")
 ax.set_ylabel(r"$Q^{\pi_k}(s, a)$, one line per pair")
 ax.set_title(r"Lemma 2: every soft Q-value rises (random MDP, $\alpha$ = 0.5)")
@@ -620,7 +621,7 @@ plt.show()
 md(r"""
 The Q-gap follows the bound exactly: it is attained at the absorbing goal, where all the entropy
 there is actually gets collected. The policy gap falls off a cliff once $\alpha$ is small compared
-with the value differences between actions (about $0.02$ here): then $\exp(\Delta Q/\alpha)$ is
+with the value differences between actions (a few hundredths here): then $\exp(\Delta Q/\alpha)$ is
 astronomically large and the softmax is a hard maximum in floating point. For large $\alpha$ the
 distance to the uniform policy falls like $1/\alpha$ (slope $-1$ on the log-log plot).
 """)
@@ -687,9 +688,10 @@ Reading the sweep from left to right:
   bottom route only;
 * between about $0.01$ and $1$ everything happens: the entropy at S climbs to $\log 4$, the
   return falls, and the top route's share grows;
-* above $\alpha \approx 1$ the policy is practically uniform, the two routes approach an even
-  split (they are mirror images apart from their length), and the return is that of a random
-  walk.
+* above $\alpha \approx 1$ the policy is practically uniform and the return is that of a random
+  walk. The routes approach an even split: up to the two marker cells the grid is a mirror image
+  of itself about the row of S, so a random walk reaches either marker first with probability
+  one half.
 
 The interesting temperatures are those comparable with the **differences between action values**
 (here a few hundredths), not with the reward itself. That is why SAC's temperature depends on the
@@ -896,7 +898,8 @@ md(r"""
 
 SAC does the same two steps approximately. The **critic** is trained towards the soft Bellman
 target $r + \gamma\,(\min_i Q_{\bar\theta_i}(s', a') - \alpha \log\pi(a'\mid s'))$ with $a'$ drawn
-from the current policy: a sampled, incremental soft policy evaluation. The **actor** minimises
+from the current policy (and no bootstrap term when $s'$ is terminal): a sampled, incremental
+soft policy evaluation. The **actor** minimises
 $\mathbb{E}[\alpha\log\pi(a\mid s) - Q(s,a)]$, the KL projection onto $\exp(Q/\alpha)$: an
 approximate soft policy improvement. Notebook 03 builds both losses and checks them against the
 exact answers of this notebook.
