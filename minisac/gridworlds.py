@@ -32,6 +32,8 @@ __all__ = [
     "gridworld",
     "two_path_gridworld",
     "TWO_PATH_LAYOUT",
+    "TOP_ROUTE_CELL",
+    "BOTTOM_ROUTE_CELL",
     "random_mdp",
     "one_state_mdp",
     "route_probabilities",
