@@ -18,6 +18,7 @@ target network (the critic bootstraps from itself); ``n_critics = 1`` for a sing
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -244,15 +245,16 @@ class SAC:
 
     def _check(self, name: str, loss: torch.Tensor, batch: Batch) -> None:
         if self.config.check_finite and not bool(torch.isfinite(loss)):
-            report = {name: float(loss), "batch": batch_statistics(batch)}
-            raise NonFiniteLossError(f"{name} is {float(loss)}", report)
+            value = float(loss.detach())
+            report = {name: value, "batch": batch_statistics(batch)}
+            raise NonFiniteLossError(f"{name} is {value}", report)
 
     # ------------------------------------------------------------------------------------------
     # Saving
     # ------------------------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        """Networks, log α and all optimiser states (enough to continue training exactly)."""
-        return {
+        """Networks, log α and all optimiser states (a deep copy: enough to continue exactly)."""
+        state = {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "critic_target": None
@@ -265,6 +267,7 @@ class SAC:
             if self.alpha_optimizer is None
             else self.alpha_optimizer.state_dict(),
         }
+        return copy.deepcopy(state)
 
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import datetime
+import importlib.metadata
 import json
 import os
 import signal
@@ -34,7 +35,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import minisac
 from minisac.buffer import ReplayBuffer
 from minisac.distributions import ActionBounds
 from minisac.envs import check_env_id, goal_reward_function, make_env
@@ -104,9 +104,16 @@ class TrainConfig:
 # ----------------------------------------------------------------------------------------------
 # Small helpers
 # ----------------------------------------------------------------------------------------------
+def package_version() -> str | None:
+    try:
+        return importlib.metadata.version("minisac")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def git_commit() -> str | None:
     try:
-        root = Path(minisac.__file__).resolve().parent.parent
+        root = Path(__file__).resolve().parent.parent
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5
         )
@@ -329,7 +336,7 @@ class _StopRequest:
 def _config_record(config: TrainConfig, command: list[str] | None) -> dict:
     return {
         **config.to_dict(),
-        "minisac_version": minisac.__version__ if hasattr(minisac, "__version__") else None,
+        "minisac_version": package_version(),
         "torch_version": torch.__version__,
         "git_commit": git_commit(),
         "command": command if command is not None else sys.argv,
@@ -375,6 +382,7 @@ def train(
     obs_dim = int(env.observation_space.shape[0])
     act_dim = int(env.action_space.shape[0])
     bounds = ActionBounds.from_space(env.action_space)
+    torch.manual_seed(config.seed)  # network initialisation and policy sampling
     agent = SAC(obs_dim, act_dim, config.sac)
     cfg = config.sac
     buffer = ReplayBuffer(
@@ -385,8 +393,7 @@ def train(
         compute_reward=goal_reward_function(env) if config.her else None,
         her_k=config.her_k,
     )
-    rng = np.random.default_rng(config.seed)
-    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)  # warm-up actions and minibatch sampling
 
     step, episode, elapsed, updates = 0, 0, 0.0, 0
     if resume:

@@ -1,0 +1,122 @@
+"""Trainer: determinism, exact resume, run-folder contents, evaluation, NaN guard."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import minisac.sac
+from minisac.sac import SACConfig
+from minisac.train import TrainConfig, evaluate, load_agent, read_csv, train
+
+torch.set_num_threads(1)
+
+
+def tiny(out, env_id="Pendulum-v1", steps=800, **kw):
+    sac = SACConfig(hidden=(32, 32), batch_size=32, learning_starts=200, buffer_size=10_000)
+    defaults = dict(eval_every=400, eval_episodes=1, checkpoint_every=200, progress_bar=False)
+    defaults.update(kw)
+    return TrainConfig(env_id=env_id, steps=steps, seed=3, out=str(out), sac=sac, **defaults)
+
+
+def rows(path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k != "time_s"} for r in csv.DictReader(f)]
+
+
+def test_same_seed_gives_identical_progress(tmp_path):
+    train(tiny(tmp_path / "a", steps=600))
+    train(tiny(tmp_path / "b", steps=600))
+    a, b = rows(tmp_path / "a/progress.csv"), rows(tmp_path / "b/progress.csv")
+    assert len(a) == 3 and a == b
+    assert rows(tmp_path / "a/eval.csv") == rows(tmp_path / "b/eval.csv")
+
+
+@pytest.mark.parametrize(
+    "env_id, steps, stop, her",
+    [("Pendulum-v1", 800, 400, False), ("PointMaze_UMaze-v3", 900, 300, True)],
+)
+def test_interrupt_and_resume_equals_straight_run(tmp_path, env_id, steps, stop, her):
+    straight = tiny(tmp_path / "straight", env_id, steps, her=her, save_buffer=True)
+    train(straight)
+    resumed = tiny(tmp_path / "resumed", env_id, steps, her=her, save_buffer=True)
+    first = train(resumed, stop_after=stop)
+    assert first["status"] == "interrupted" and first["step"] == stop
+    second = train(resumed, resume=True)
+    assert second["status"] == "finished" and second["step"] == steps
+    for name in ("progress.csv", "eval.csv"):
+        assert rows(tmp_path / "straight" / name) == rows(tmp_path / "resumed" / name)
+    a, _ = load_agent(tmp_path / "straight")
+    b, _ = load_agent(tmp_path / "resumed")
+    for p, q in zip(a.critic.parameters(), b.critic.parameters(), strict=True):
+        assert torch.equal(p, q)
+    for p, q in zip(a.actor.parameters(), b.actor.parameters(), strict=True):
+        assert torch.equal(p, q)
+
+
+def test_run_folder_contents_and_evaluate_reproduces_final_eval(tmp_path):
+    result = train(tiny(tmp_path / "run", steps=400, eval_episodes=2))
+    run = tmp_path / "run"
+    config = json.loads((run / "config.json").read_text())
+    for key in ("env_id", "seed", "sac", "git_commit", "command", "minisac_version", "date"):
+        assert key in config
+    progress = read_csv(run / "progress.csv")
+    for key in (
+        "step",
+        "time_s",
+        "episode_return",
+        "episode_length",
+        "success",
+        "alpha",
+        "entropy",
+        "q_loss",
+        "actor_loss",
+        "q_mean",
+    ):
+        assert key in progress
+    final = read_csv(run / "eval.csv")
+    for key in ("step", "mean_return", "std_return", "success_rate"):
+        assert key in final
+    again = evaluate(run, episodes=2)
+    assert again["mean_return"] == pytest.approx(final["mean_return"][-1], rel=1e-9)
+    assert result["final_eval"]["mean_return"] == again["mean_return"]
+
+
+def test_goal_env_logs_success(tmp_path):
+    train(tiny(tmp_path / "maze", "PointMaze_UMaze-v3", steps=600, her=True))
+    progress = read_csv(tmp_path / "maze/progress.csv")
+    assert set(np.unique(progress["success"])) <= {0.0, 1.0}
+
+
+def test_her_on_a_non_goal_env_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="--her needs a goal environment"):
+        train(tiny(tmp_path / "x", her=True))
+
+
+def test_existing_run_needs_resume_and_resume_needs_a_checkpoint(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        train(tiny(tmp_path / "none"), resume=True)
+    train(tiny(tmp_path / "r", steps=200))
+    with pytest.raises(ValueError, match="--resume"):
+        train(tiny(tmp_path / "r", steps=200))
+
+
+@pytest.mark.parametrize(
+    "kw, match", [({"steps": -5}, "steps"), ({"eval_episodes": 0}, "eval_episodes")]
+)
+def test_bad_train_settings(tmp_path, kw, match):
+    with pytest.raises(ValueError, match=match):
+        tiny(tmp_path / "bad", **kw)
+
+
+def test_non_finite_loss_stops_with_a_report_and_a_checkpoint(tmp_path, monkeypatch):
+    real = minisac.sac.critic_loss
+    monkeypatch.setattr(minisac.sac, "critic_loss", lambda q, y: real(q, y) * float("nan"))
+    with pytest.raises(RuntimeError, match="non-finite loss at step 200") as info:
+        train(tiny(tmp_path / "nan", steps=400))
+    assert "reward" in str(info.value)
+    assert (tmp_path / "nan/checkpoint_nonfinite.pt").exists()
+    report = json.loads((tmp_path / "nan/nonfinite.json").read_text())
+    assert report["step"] == 200 and "batch" in report
