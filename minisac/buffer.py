@@ -256,7 +256,7 @@ class ReplayBuffer:
             getattr(self, name)[:n] = state[name]
         self.final_obs = {
             int(k): np.asarray(v, np.float32)
-            for k, v in zip(state["final_idx"], state["final_obs"])
+            for k, v in zip(state["final_idx"], state["final_obs"], strict=True)
         }
         pending = state["pending_next_obs"]
         self.pending_next_obs = None if pending is None else np.asarray(pending, np.float32)

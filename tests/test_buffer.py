@@ -97,7 +97,7 @@ def test_her_relabels_with_future_achieved_goals_and_compute_reward():
     buffer = ReplayBuffer(200, 6, 2, goal_layout=layout, compute_reward=sparse_reward)
     rng = np.random.default_rng(0)
     episodes = []
-    for e in range(10):
+    for _ in range(10):
         goal = rng.uniform(-1, 1, 2)
         ag = rng.uniform(-1, 1, 2)
         achieved = [ag]

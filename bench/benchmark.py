@@ -1,0 +1,228 @@
+"""minisac vs Stable-Baselines3 SAC: environment steps per second at identical settings.
+
+Run it in an environment that has both (see bench/requirements.txt)::
+
+    python bench/benchmark.py                     # all three envs
+    python bench/benchmark.py --envs Pendulum-v1 --steps 2000
+
+Both libraries: 256 × 2 networks, batch 256, lr 3e-4, τ 0.005, γ 0.99, one gradient step per
+environment step, automatic α, one torch thread, CPU, buffer 1e6 (minisac's buffer is
+preallocated; SB3's too). PointMaze uses HER ('future', k = 4) in both. After ``--warmup``
+random steps (learning_starts), ``--steps`` environment steps with updates are timed.
+
+The update rate is also compared with the machine's dense-matmul ceiling: the FLOPs of one
+update (all matrix multiplies of the forward and backward passes, counted below) divided by the
+time of one update, relative to the GFLOP/s of a large float32 matmul on one thread, measured
+in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import torch
+
+ENVS = ["Pendulum-v1", "PointMaze_UMaze-v3", "HumanoidStandup-v5"]
+GOAL_ENVS = {"PointMaze_UMaze-v3"}
+
+
+def minisac_steps_per_s(env_id: str, warmup: int, steps: int, seed: int = 0) -> float:
+    """Run the real trainer (minisac.train.train) and time the steps after the warm-up."""
+    from minisac.sac import SACConfig
+    from minisac.train import TrainConfig, train
+
+    out = tempfile.mkdtemp(prefix="bench_minisac_")
+    config = TrainConfig(
+        env_id=env_id,
+        steps=warmup + steps,
+        seed=seed,
+        out=out,
+        her=env_id in GOAL_ENVS,
+        eval_every=0,
+        eval_episodes=1,
+        checkpoint_every=10**9,
+        progress_bar=False,
+        sac=SACConfig(learning_starts=warmup),
+    )
+    marks = []
+
+    import minisac.train as mt
+
+    original = mt.SAC.update
+
+    def timed_update(self, batch, return_floats=True):  # record the wall time of each update
+        marks.append(time.perf_counter())
+        return original(self, batch, return_floats)
+
+    mt.SAC.update = timed_update
+    try:
+        train(config)
+    finally:
+        mt.SAC.update = original
+    # marks[0] is the first update (step = warmup); marks[-1] the last (step = warmup + steps)
+    return (len(marks) - 1) / (marks[-1] - marks[0])
+
+
+def sb3_steps_per_s(env_id: str, warmup: int, steps: int, seed: int = 0) -> float:
+    import gymnasium as gym
+    from stable_baselines3 import SAC, HerReplayBuffer
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from minisac.envs import register_robotics
+
+    register_robotics()
+
+    class Clock(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.marks = []
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps > warmup:
+                self.marks.append(time.perf_counter())
+            return True
+
+    env = gym.make(env_id)
+    kwargs = dict(
+        learning_rate=3e-4,
+        buffer_size=1_000_000,
+        learning_starts=warmup,
+        batch_size=256,
+        tau=0.005,
+        gamma=0.99,
+        train_freq=1,
+        gradient_steps=1,
+        ent_coef="auto",
+        policy_kwargs=dict(net_arch=[256, 256]),
+        device="cpu",
+        seed=seed,
+        verbose=0,
+    )
+    if env_id in GOAL_ENVS:
+        model = SAC(
+            "MultiInputPolicy",
+            env,
+            replay_buffer_class=HerReplayBuffer,
+            replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
+            **kwargs,
+        )
+    else:
+        model = SAC("MlpPolicy", env, **kwargs)
+    clock = Clock()
+    model.learn(total_timesteps=warmup + steps, callback=clock)
+    return (len(clock.marks) - 1) / (clock.marks[-1] - clock.marks[0])
+
+
+# ----------------------------------------------------------------------------------------------
+# FLOPs of one minisac update and the machine's matmul ceiling
+# ----------------------------------------------------------------------------------------------
+def mlp_macs(sizes: list[int]) -> int:
+    return sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+
+
+def update_flops(obs_dim: int, act_dim: int, batch: int = 256, hidden=(256, 256)) -> float:
+    """Matmul FLOPs of one SAC update (2 FLOPs per multiply-add).
+
+    forward = 1 unit, backward = 2 units (input and weight gradients), except where a
+    gradient is not needed (first-layer input gradient; critic weights in the actor step).
+    """
+    critic = 2 * mlp_macs([obs_dim + act_dim, *hidden, 1])  # both critics
+    critic_first = 2 * (obs_dim + act_dim) * hidden[0]
+    actor = mlp_macs([obs_dim, *hidden, 2 * act_dim])
+    actor_first = obs_dim * hidden[0]
+    target = actor + critic  # next action + target critics, forward only
+    critic_step = critic + (2 * critic - critic_first)  # forward + backward (no input grad L1)
+    actor_step = actor + critic + critic + (2 * actor - actor_first)  # critic bwd: input grads
+    return 2.0 * batch * (target + critic_step + actor_step)
+
+
+def matmul_ceiling_gflops(n: int = 256, k: int = 1024, repeats: int = 200) -> float:
+    a, b = torch.randn(n, k), torch.randn(k, n)
+    for _ in range(10):
+        a @ b
+    t = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2 * n * k * n * repeats / (time.perf_counter() - t) / 1e9
+
+
+def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
+    """Pure minisac update rate (updates/s) on a fixed batch, and the env's dims."""
+    from minisac.buffer import ReplayBuffer
+    from minisac.envs import make_env
+    from minisac.sac import SAC, SACConfig
+
+    env = make_env(env_id, seed=0)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    agent = SAC(obs_dim, act_dim, SACConfig())
+    buffer = ReplayBuffer(5000, obs_dim, act_dim)
+    rng = np.random.default_rng(0)
+    for i in range(2000):
+        buffer.add(
+            rng.standard_normal(obs_dim),
+            rng.uniform(-1, 1, act_dim),
+            0.0,
+            rng.standard_normal(obs_dim),
+            False,
+            i % 200 == 199,
+        )
+    batch = buffer.sample(256, rng)
+    for _ in range(10):
+        agent.update(batch, return_floats=False)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        agent.update(batch, return_floats=False)
+    return repeats / (time.perf_counter() - t), obs_dim, act_dim
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", nargs="+", default=ENVS)
+    parser.add_argument("--warmup", type=int, default=1000)
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--json", default=None, help="also write the results here")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    ceiling = matmul_ceiling_gflops()
+    print(f"dense float32 matmul ceiling (1 thread): {ceiling:.1f} GFLOP/s")
+    rows = []
+    for env_id in args.envs:
+        ours = minisac_steps_per_s(env_id, args.warmup, args.steps)
+        theirs = sb3_steps_per_s(env_id, args.warmup, args.steps)
+        rate, obs_dim, act_dim = update_rate(env_id)
+        flops = update_flops(obs_dim, act_dim)
+        row = {
+            "env": env_id,
+            "minisac_steps_per_s": ours,
+            "sb3_steps_per_s": theirs,
+            "ratio": ours / theirs,
+            "minisac_updates_per_s": rate,
+            "update_gflop": flops / 1e9,
+            "fraction_of_matmul_ceiling": rate * flops / 1e9 / ceiling,
+        }
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    print()
+    print("| env | minisac steps/s | SB3 steps/s | ratio | updates/s | GFLOP/update | of ceiling |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['env']} | {r['minisac_steps_per_s']:.1f} | {r['sb3_steps_per_s']:.1f} | "
+            f"{r['ratio']:.2f}× | {r['minisac_updates_per_s']:.1f} | {r['update_gflop']:.3f} | "
+            f"{100 * r['fraction_of_matmul_ceiling']:.0f}% |"
+        )
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"matmul_ceiling_gflops": ceiling, "rows": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
