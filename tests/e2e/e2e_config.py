@@ -1,0 +1,62 @@
+"""Settings and small helpers shared by the e2e conftest and tests (no Playwright import here,
+so that a machine without Playwright gets a clean skip, not an import error)."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = Path(os.environ.get("MINISAC_CHROMIUM", "/usr/bin/chromium"))
+# Without the background-networking flags Chromium keeps dialling Google; on a closed network
+# that shows up as refused connections and slow starts.
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEWPORT = {"width": 1280, "height": 800}
+COURSE_DIRS = ("notebooks", "exercises", "results")  # what the notebooks open, relative to the repo
+SCREENSHOTS = REPO / "e2e-screenshots"
+GALLERY = REPO / "docs" / "gallery"
+DEMO_NOTEBOOK = "e2e_widget_demo/widgets.ipynb"  # written into the course copy, never the repo
+SERVER_START_TIMEOUT = 120  # seconds
+
+
+RUN_SECONDS: dict[str, float] = {}  # how long each notebook's Run All took
+
+
+def running_in_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def gallery_enabled() -> bool:
+    return os.environ.get("MINISAC_GALLERY", "") not in ("", "0")
+
+
+def run_timeout_s() -> float:
+    return float(os.environ.get("MINISAC_E2E_TIMEOUT", "600"))
+
+
+def screenshot_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_")[:150]
+
+
+def save_failure_artifacts(notebook_page, name: str) -> None:
+    """A screenshot and the collected browser and kernel messages, under e2e-screenshots/."""
+    SCREENSHOTS.mkdir(exist_ok=True)
+    stem = SCREENSHOTS / screenshot_name(name)
+    try:
+        notebook_page.page.screenshot(path=f"{stem}.png", full_page=False)
+    except Exception as err:  # the page may be gone; the report matters more than the picture
+        print(f"e2e: could not take a screenshot for {name}: {err}")
+    try:
+        stem.with_suffix(".log").write_text(notebook_page.diagnostics(), encoding="utf-8")
+    except Exception as err:
+        print(f"e2e: could not write the browser log for {name}: {err}")
