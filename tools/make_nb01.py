@@ -570,8 +570,8 @@ md(
 
     HumanoidStandup has $d = 17$ actuators with bounds $\pm0.4$, so $h_j = 0.4$ and
     $\sum_j\log h_j = 17\log 0.4 \approx -15.58$ nats. The same policy has 15.58 nats less
-    entropy when measured in the environment's units than in minisac units. We check the shift against
-    a direct change of variables for $x_j = 0.4\tanh(u_j)$:
+    entropy when measured in the environment's units than in minisac units. We check the
+    shift against a direct change of variables for $x_j = 0.4\tanh(u_j)$:
     """
 )
 code(
@@ -652,9 +652,9 @@ md(
     $\log Z_\alpha$ does not depend on $\pi$, so minimising $\mathbb E_\pi[\alpha\log\pi - Q]$
     (what `minisac.losses.actor_loss` computes, with reparameterised samples) minimises the
     KL. We try this on a one-dimensional $Q$ with two peaks: a narrow tall one at $a = 0.6$
-    (height 1, width 0.05) and a broad lower one at $a=-0.4$ (height 0.8, width 0.15). We compute $p_\alpha$ exactly on a fine grid and fit a
-    `TanhNormal` (its `loc` and log-scale) with Adam from three starting points: inside each
-    peak, and broad at 0. All temperatures and starts run as one batch, since every row is
+    (height 1, width 0.05) and a broad lower one at $a=-0.4$ (height 0.8, width 0.15). We
+    compute $p_\alpha$ exactly on a fine grid and fit a `TanhNormal` (its `loc` and
+    log-scale) with Adam from three starting points: inside each peak, and broad at 0. All temperatures and starts run as one batch, since every row is
     an independent problem. For contrast we also fit the other direction,
     $\mathrm{KL}(p_\alpha\Vert\pi) = -\mathbb E_{p_\alpha}[\log\pi] + \text{const}$, which we
     *can* minimise here because the grid gives us $p_\alpha$ (SAC never has it).
