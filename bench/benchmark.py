@@ -33,7 +33,9 @@ ENVS = ["Pendulum-v1", "PointMaze_UMaze-v3", "HumanoidStandup-v5"]
 GOAL_ENVS = {"PointMaze_UMaze-v3"}
 
 
-def minisac_steps_per_s(env_id: str, warmup: int, steps: int, seed: int = 0) -> float:
+def minisac_steps_per_s(
+    env_id: str, warmup: int, steps: int, seed: int = 0, precision: str = "float32"
+) -> float:
     """Run the real trainer (minisac.train.train) and time the steps after the warm-up."""
     from minisac.sac import SACConfig
     from minisac.train import TrainConfig, train
@@ -49,7 +51,7 @@ def minisac_steps_per_s(env_id: str, warmup: int, steps: int, seed: int = 0) -> 
         eval_episodes=1,
         checkpoint_every=10**9,
         progress_bar=False,
-        sac=SACConfig(learning_starts=warmup),
+        sac=SACConfig(learning_starts=warmup, precision=precision),
     )
     marks = []
 
@@ -186,17 +188,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", nargs="+", default=ENVS)
     parser.add_argument("--warmup", type=int, default=1000)
-    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=2, help="alternating runs per library")
+    parser.add_argument("--bf16", action="store_true", help="also time --precision bfloat16")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args()
     torch.set_num_threads(1)
 
     ceiling = matmul_ceiling_gflops()
+    print(f"os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()}")
     print(f"dense float32 matmul ceiling (1 thread): {ceiling:.1f} GFLOP/s")
     rows = []
     for env_id in args.envs:
-        ours = minisac_steps_per_s(env_id, args.warmup, args.steps)
-        theirs = sb3_steps_per_s(env_id, args.warmup, args.steps)
+        # Alternate the two libraries so that load from other processes hits both alike.
+        ours_runs, bf16_runs, theirs_runs = [], [], []
+        for rep in range(args.repeats):
+            ours_runs.append(minisac_steps_per_s(env_id, args.warmup, args.steps, seed=rep))
+            theirs_runs.append(sb3_steps_per_s(env_id, args.warmup, args.steps, seed=rep))
+            if args.bf16:
+                bf16_runs.append(
+                    minisac_steps_per_s(env_id, args.warmup, args.steps, rep, "bfloat16")
+                )
+        ours, theirs = float(np.median(ours_runs)), float(np.median(theirs_runs))
         rate, obs_dim, act_dim = update_rate(env_id)
         flops = update_flops(obs_dim, act_dim)
         row = {
@@ -204,6 +217,10 @@ def main() -> None:
             "minisac_steps_per_s": ours,
             "sb3_steps_per_s": theirs,
             "ratio": ours / theirs,
+            "minisac_runs": ours_runs,
+            "minisac_bf16_steps_per_s": float(np.median(bf16_runs)) if bf16_runs else None,
+            "bf16_ratio": float(np.median(bf16_runs)) / theirs if bf16_runs else None,
+            "sb3_runs": theirs_runs,
             "minisac_updates_per_s": rate,
             "update_gflop": flops / 1e9,
             "fraction_of_matmul_ceiling": rate * flops / 1e9 / ceiling,
@@ -211,13 +228,18 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
     print()
-    print("| env | minisac steps/s | SB3 steps/s | ratio | updates/s | GFLOP/update | of ceiling |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| env | minisac steps/s | SB3 steps/s | ratio | minisac bf16 steps/s | bf16 ratio "
+        "| updates/s | GFLOP/update | of ceiling |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        bf16 = r["minisac_bf16_steps_per_s"]
+        bf16_text = f"{bf16:.1f} | {r['bf16_ratio']:.2f}×" if bf16 else "– | –"
         print(
             f"| {r['env']} | {r['minisac_steps_per_s']:.1f} | {r['sb3_steps_per_s']:.1f} | "
-            f"{r['ratio']:.2f}× | {r['minisac_updates_per_s']:.1f} | {r['update_gflop']:.3f} | "
-            f"{100 * r['fraction_of_matmul_ceiling']:.0f}% |"
+            f"{r['ratio']:.2f}× | {bf16_text} | {r['minisac_updates_per_s']:.1f} | "
+            f"{r['update_gflop']:.3f} | {100 * r['fraction_of_matmul_ceiling']:.0f}% |"
         )
     if args.json:
         with open(args.json, "w") as f:

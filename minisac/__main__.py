@@ -107,6 +107,13 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-buffer", action="store_true", help="also checkpoint the buffer")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+    p.add_argument(
+        "--precision",
+        choices=["float32", "bfloat16"],
+        default="float32",
+        help="matmul precision of the update (bfloat16: autocast, faster on CPUs "
+        "with bf16 support)",
+    )
     p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads")
     p.add_argument("--env-kwargs", type=_env_kwargs, default={}, help="JSON passed to gym.make")
     p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
@@ -141,6 +148,7 @@ def config_from_args(args: argparse.Namespace):
         target_entropy=args.target_entropy,
         n_critics=1 if args.single_critic else 2,
         device=resolve_device(args.device),
+        precision=args.precision,
     )
     return TrainConfig(
         env_id=args.env,

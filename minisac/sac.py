@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from minisac.buffer import Batch
+from minisac.distributions import TanhNormal
 from minisac.losses import (
     actor_loss,
     critic_loss,
@@ -56,6 +57,7 @@ class SACConfig:
     n_critics: int = 2  # 1 = single critic
     device: str = "cpu"
     check_finite: bool = True  # stop with a message when a loss is NaN/inf
+    precision: str = "float32"  # "bfloat16": matmuls under autocast (opt-in speed switch)
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
@@ -80,6 +82,8 @@ class SACConfig:
             raise ValueError(f"gamma must lie in [0, 1], got {self.gamma}.")
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ValueError(f"hidden must be positive layer widths, got {self.hidden}.")
+        if self.precision not in ("float32", "bfloat16"):
+            raise ValueError(f"precision must be 'float32' or 'bfloat16', got {self.precision!r}.")
         if isinstance(self.alpha, str):
             if self.alpha != "auto":
                 self.alpha = parse_alpha(self.alpha)
@@ -181,6 +185,25 @@ class SAC:
         return action.cpu().numpy()
 
     # ------------------------------------------------------------------------------------------
+    # Network calls used by the update (float32 results whatever the matmul precision)
+    # ------------------------------------------------------------------------------------------
+    def _matmul_precision(self):
+        """bfloat16 autocast for the matmuls when ``precision="bfloat16"``, else a no-op."""
+        enabled = self.config.precision == "bfloat16"
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=enabled)
+
+    def policy(self, obs: torch.Tensor) -> TanhNormal:
+        """π(·|s) as a float32 TanhNormal (the actor's forward pass)."""
+        with self._matmul_precision():
+            mean, log_std = self.actor.mean_and_log_std(obs)
+        return TanhNormal(mean.float(), log_std.float().exp(), validate=False)
+
+    def q_values(self, critic: TwinQ, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """All critics' Q_i(s, a), shape (n_critics, B), float32."""
+        with self._matmul_precision():
+            return critic(obs, action).float()
+
+    # ------------------------------------------------------------------------------------------
     # The update
     # ------------------------------------------------------------------------------------------
     def update(self, batch: Batch, return_floats: bool = True) -> dict:
@@ -195,13 +218,15 @@ class SAC:
 
         # 1. Critic: regress every Q_i(s, a) onto y = r + γ(1 − terminated) V̄(s').
         with torch.no_grad():
-            next_action, next_log_prob = self.actor(batch.next_obs).rsample_with_log_prob()
+            next_action, next_log_prob = self.policy(batch.next_obs).rsample_with_log_prob()
             target_net = self.critic_target if self.critic_target is not None else self.critic
-            next_q = target_net(batch.next_obs, next_action)  # (n_critics, B)  Q̄_i(s', a')
+            next_q = self.q_values(
+                target_net, batch.next_obs, next_action
+            )  # (n_critics, B)  Q̄_i(s', a')
             target = soft_bellman_target(
                 batch.reward, batch.terminated, next_q, next_log_prob, alpha, cfg.gamma
             )  # (B,)
-        q_pred = self.critic(batch.obs, batch.action)  # (n_critics, B)  Q_i(s, a)
+        q_pred = self.q_values(self.critic, batch.obs, batch.action)  # (n_critics, B)  Q_i(s, a)
         q_loss = critic_loss(q_pred, target)
         self._check("q_loss", q_loss, batch)
         self.critic_optimizer.zero_grad(set_to_none=True)
@@ -209,9 +234,11 @@ class SAC:
         self.critic_optimizer.step()
 
         # 2. Actor: reparameterised action ã = tanh(μ(s) + σ(s) ε); critic weights frozen.
-        action, log_prob = self.actor(batch.obs).rsample_with_log_prob()  # (B, d), (B,)
+        action, log_prob = self.policy(batch.obs).rsample_with_log_prob()  # (B, d), (B,)
         with frozen(self.critic):
-            q_new = self.critic(batch.obs, action)  # (n_critics, B), gradient flows into ã
+            q_new = self.q_values(
+                self.critic, batch.obs, action
+            )  # (n_critics, B), gradient flows into ã
         pi_loss = actor_loss(log_prob, q_new, alpha)
         self._check("actor_loss", pi_loss, batch)
         self.actor_optimizer.zero_grad(set_to_none=True)

@@ -465,7 +465,7 @@ def train(
         bar = tqdm(total=config.steps, initial=step, unit="step", dynamic_ncols=True)
 
     ep_return, ep_length, ep_success = 0.0, 0, False
-    sums = {k: torch.zeros(()) for k in STAT_KEYS}
+    sums = {k: torch.zeros((), device=agent.device) for k in STAT_KEYS}
     ep_updates = 0
     last_eval: dict | None = None
     status = "finished"
@@ -504,7 +504,7 @@ def train(
                         updates += 1
                         ep_updates += 1
                         for k in STAT_KEYS:
-                            sums[k] += stats[k].cpu()
+                            sums[k] += stats[k]  # stays on the device: no sync per step
 
                 if config.eval_every and step % config.eval_every == 0:
                     last_eval = run_eval()
@@ -528,7 +528,7 @@ def train(
                     if bar is not None:
                         bar.set_postfix(ret=f"{ep_return:.4g}")
                     ep_return, ep_length, ep_success, ep_updates = 0.0, 0, False, 0
-                    sums = {k: torch.zeros(()) for k in STAT_KEYS}
+                    sums = {k: torch.zeros((), device=agent.device) for k in STAT_KEYS}
                     want_stop = stop.requested or (stop_after is not None and step >= stop_after)
                     if step >= next_checkpoint or want_stop:
                         save_checkpoint()

@@ -125,3 +125,13 @@ def test_act_is_in_unit_box_and_deterministic_is_tanh_mean():
     np.testing.assert_allclose(
         agent.act(obs, deterministic=True), torch.tanh(mean).detach().numpy()
     )
+
+
+def test_bfloat16_matmuls_give_float32_results():
+    torch.manual_seed(0)
+    agent = SAC(OBS, ACT, small(precision="bfloat16"))
+    stats = agent.update(batch())
+    assert all(np.isfinite(v) for v in stats.values())
+    assert agent.q_values(agent.critic, batch().obs, batch().action).dtype == torch.float32
+    with pytest.raises(ValueError, match="precision"):
+        SACConfig(precision="half")
