@@ -285,7 +285,7 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
     if report.when == "call" and report.failed:
         for value in getattr(item, "funcargs", {}).values():
             if hasattr(value, "page") and hasattr(value, "diagnostics"):
-                save_failure_artifacts(value, item.nodeid)
+                save_failure_artifacts(value, item.name)
 
 
 def pytest_terminal_summary(terminalreporter) -> None:

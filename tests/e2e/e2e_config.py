@@ -57,6 +57,6 @@ def save_failure_artifacts(notebook_page, name: str) -> None:
     except Exception as err:  # the page may be gone; the report matters more than the picture
         print(f"e2e: could not take a screenshot for {name}: {err}")
     try:
-        stem.with_suffix(".log").write_text(notebook_page.diagnostics(), encoding="utf-8")
+        Path(f"{stem}.log").write_text(notebook_page.diagnostics(), encoding="utf-8")
     except Exception as err:
         print(f"e2e: could not write the browser log for {name}: {err}")

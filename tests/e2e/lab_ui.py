@@ -276,6 +276,34 @@ class NotebookPage:
         )
         return before, readout.inner_text()
 
+    def unclickable_options(self, question: Locator) -> list[str]:
+        """Options of a quiz question that a student cannot see or click properly: a radio button
+        covered by something else, or option text overflowing into the next option."""
+        return question.evaluate(
+            """(q) => {
+              const problems = [];
+              const inputs = [...q.querySelectorAll('input[type=radio]')];
+              inputs.forEach((input, i) => {
+                const name = 'option ' + String.fromCharCode(65 + i);
+                input.scrollIntoView({block: 'center'});
+                const r = input.getBoundingClientRect();
+                const hit = document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2);
+                if (hit !== input) {
+                  const j = inputs.indexOf(hit);
+                  const what = j >= 0 ? "option " + String.fromCharCode(65 + j) + "'s radio button"
+                    : hit ? '"' + (hit.textContent || hit.tagName).trim().slice(0, 50) + '"' : 'nothing';
+                  problems.push(name + ': its radio button is covered by ' + what);
+                }
+                const label = input.closest('label');
+                if (label && label.scrollHeight > label.clientHeight + 2) {
+                  problems.push(name + ': its text (' + label.scrollHeight + ' px) overflows its '
+                                + label.clientHeight + ' px line into the next option');
+                }
+              });
+              return problems;
+            }"""
+        )
+
     def answer(self, question: Locator, option: int, timeout_ms: float = 20_000) -> str:
         """Choose ``option`` (0-based) in a quiz question, press Check, return the feedback."""
         feedback = question.locator(".minisac-quiz-feedback")

@@ -123,10 +123,13 @@ def test_alpha_slider_redraws_the_figure(ran):
     before = ran.image_digest(figure)
     old, new = ran.move_slider(box)
     # The kernel re-renders the figure and sends the new PNG back: poll the image's bytes.
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 30
     while (after := ran.image_digest(figure)) == before and time.monotonic() < deadline:
         ran.page.wait_for_timeout(250)
-    assert after != before, f"alpha {old} -> {new}: the figure did not change within 60 s"
+    assert after != before, (
+        f"alpha {old} -> {new}: the figure did not change within 30 s; "
+        f"log console: {ran.log_console_errors() or 'empty'}"
+    )
     if ran.path == GALLERY_NOTEBOOK:
         gallery_shot(ran, "02-alpha-slider", box, 70)
 
@@ -138,6 +141,9 @@ def test_quiz_feedback_for_right_and_wrong_answers(ran):
     quiz = ran.panel.locator(".minisac-quiz").first
     quiz.wait_for()
     questions = quiz.locator(".minisac-quiz-question")
+    for q in range(questions.count()):
+        problems = ran.unclickable_options(questions.nth(q))
+        assert not problems, f"quiz question {q + 1} in {ran.path}:\n" + "\n".join(problems)
     first = questions.first
     n_options = first.locator("input[type=radio]").count()
     assert n_options >= 2, "a quiz question needs at least two options"
