@@ -30,6 +30,8 @@ from pathlib import Path
 import nbformat
 import pytest
 from e2e_config import (
+    BROKEN_MESSAGE,
+    BROKEN_NOTEBOOK,
     CHROMIUM,
     CHROMIUM_ARGS,
     COURSE_DIRS,
@@ -120,6 +122,45 @@ def write_demo_notebook(path: Path) -> None:
     nbformat.write(nb, path)
 
 
+def write_broken_notebook(path: Path) -> None:
+    """A quiz and a slider whose callbacks raise: the suite must notice (its positive control).
+
+    The quiz's Check button calls ``Question.feedback``, the slider calls ``draw`` on every move;
+    both raise here, inside widget callbacks, where no cell output shows it.
+    """
+    nb = nbformat.v4.new_notebook()
+    nb.metadata["kernelspec"] = {
+        "display_name": "Python 3",
+        "language": "python",
+        "name": "python3",
+    }
+    nb.cells = [
+        nbformat.v4.new_code_cell(
+            "import matplotlib.pyplot as plt\n\n"
+            "from minisac.quiz import Question, Quiz\n"
+            "from minisac.widgets import slider\n\n\n"
+            "class BrokenQuestion(Question):\n"
+            "    def feedback(self, choice):\n"
+            f"        raise RuntimeError({BROKEN_MESSAGE!r} + ' (quiz)')\n\n\n"
+            "def draw_or_raise(alpha):\n"
+            "    if alpha != 0.3:\n"
+            f"        raise RuntimeError({BROKEN_MESSAGE!r} + ' (slider)')\n"
+            "    fig, ax = plt.subplots(figsize=(3, 2))\n"
+            "    ax.plot([0, 1], [0, alpha])\n"
+            "    return fig"
+        ),
+        nbformat.v4.new_code_cell(
+            'slider(draw_or_raise, name="alpha", values=[0.1, 0.3, 1.0], value=0.3)'
+        ),
+        nbformat.v4.new_code_cell(
+            'Quiz([BrokenQuestion("Broken?", ["yes", "no"], answer=0, explanations=["a", "b"])],\n'
+            '     title="Broken quiz").show()'
+        ),
+    ]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    nbformat.write(nb, path)
+
+
 @pytest.fixture(scope="session")
 def course_copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A throwaway copy of the course tree; the tests may run and change it freely."""
@@ -129,6 +170,7 @@ def course_copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
         if (REPO / name).is_dir():
             shutil.copytree(REPO / name, root / name, ignore=ignore)
     write_demo_notebook(root / DEMO_NOTEBOOK)
+    write_broken_notebook(root / BROKEN_NOTEBOOK)
     return root
 
 

@@ -26,6 +26,8 @@ COURSE_DIRS = ("notebooks", "exercises", "results")  # what the notebooks open, 
 SCREENSHOTS = REPO / "e2e-screenshots"
 GALLERY = REPO / "docs" / "gallery"
 DEMO_NOTEBOOK = "e2e_widget_demo/widgets.ipynb"  # written into the course copy, never the repo
+BROKEN_NOTEBOOK = "e2e_widget_demo/broken_callbacks.ipynb"  # the suite's positive control
+BROKEN_MESSAGE = "deliberately broken widget callback"
 SERVER_START_TIMEOUT = 120  # seconds
 
 

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 from e2e_config import (
+    BROKEN_MESSAGE,
+    BROKEN_NOTEBOOK,
     DEMO_NOTEBOOK,
     GALLERY,
     REPO,
@@ -59,7 +61,9 @@ QUIZ_NOTEBOOKS = [p for p in NOTEBOOKS if "Quiz(" in _code(p)]
 
 
 def _id(path: str) -> str:
-    return Path(path).stem if path != DEMO_NOTEBOOK else "widget_demo"
+    return {DEMO_NOTEBOOK: "widget_demo", BROKEN_NOTEBOOK: "broken_callbacks"}.get(
+        path, Path(path).stem
+    )
 
 
 def gallery_shot(notebook, name: str, target=None, above: int = 0) -> None:
@@ -202,3 +206,19 @@ def test_exercise_stub_check_says_what_to_do(ran):
     if ran.path == GALLERY_EXERCISE:
         gallery_shot(ran, "exercise-check", ran.cell(first - 1), 10)
     assert not ran.widget_console_errors()
+
+
+@pytest.mark.parametrize("ran", [BROKEN_NOTEBOOK], ids=_id, indirect=True)
+def test_the_suite_catches_raising_widget_callbacks(ran):
+    """Positive control: a quiz and a slider whose callbacks raise must fail the checks above."""
+    assert not ran.cell_errors(), "the broken callbacks must not raise while the cells run"
+    box = ran.slider_box(ALPHA_LABEL)
+    figure = box.locator(".minisac-slider-figure")
+    before = ran.image_digest(figure)
+    ran.move_slider(box)
+    with pytest.raises(AssertionError, match="no quiz feedback"):
+        ran.answer(ran.panel.locator(".minisac-quiz-question").first, 0, timeout_ms=5_000)
+    assert ran.image_digest(figure) == before, "the slider's draw raised: no new figure"
+    caught = ran.log_console_errors()
+    assert any(f"{BROKEN_MESSAGE} (quiz)" in line for line in caught), caught
+    assert any(f"{BROKEN_MESSAGE} (slider)" in line for line in caught), caught
