@@ -165,7 +165,10 @@ def write_broken_notebook(path: Path) -> None:
 def course_copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A throwaway copy of the course tree; the tests may run and change it freely."""
     root = tmp_path_factory.mktemp("course")
-    ignore = shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__", "*.buffer.npz")
+    # Replay buffers only serve to resume training, and a humanoid's is large: leave them out.
+    ignore = shutil.ignore_patterns(
+        ".ipynb_checkpoints", "__pycache__", "buffer.pt", "*.buffer.npz"
+    )
     for name in COURSE_DIRS:
         if (REPO / name).is_dir():
             shutil.copytree(REPO / name, root / name, ignore=ignore)
