@@ -1,0 +1,217 @@
+"""Grades out: a long CSV, a wide CSV for the learning platform, one HTML page per student.
+
+* ``grades_long.csv``: one row per student and exercise: student, notebook, exercise, points,
+  max_points, status, message, duration.
+* ``grades_wide.csv``: one row per student: a column ``<notebook>/<exercise>`` per exercise,
+  then total, max_total and percent.
+* ``feedback/<student>.html``: the score table first, then every message in full.
+
+An overrides CSV (columns ``student, exercise, points`` and optionally ``notebook`` and
+``comment``; ``exercise`` may be ``<notebook>/<exercise>``) is merged last, so manual grades
+always win; the row keeps its automatic status and the message says what was overridden.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from minisac.grade.release import ReleasedNotebook
+from minisac.grade.runner import Result
+from minisac.grade.submission import safe_name
+
+__all__ = ["apply_overrides", "write_reports", "load_results", "format_student"]
+
+LONG_COLUMNS = [
+    "student",
+    "notebook",
+    "exercise",
+    "points",
+    "max_points",
+    "status",
+    "message",
+    "duration",
+]
+
+
+class OverrideError(ValueError):
+    """An overrides CSV that cannot be applied."""
+
+
+def load_results(out: Path) -> dict[str, list[Result]]:
+    """The cached results of the students of the last ``grade`` run in ``out``."""
+    out = Path(out)
+    meta_path = out / "run.json"
+    if not meta_path.exists():
+        raise FileNotFoundError(f"no grades in {out}; run `python -m minisac.grade grade` first")
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    results = {}
+    for student in meta["students"]:
+        path = out / "results" / f"{safe_name(student)}.json"
+        if path.exists():
+            data = json.loads(path.read_text(encoding="utf-8"))
+            results[student] = [Result(**row) for row in data["rows"]]
+    return results
+
+
+def apply_overrides(
+    results: dict[str, list[Result]], overrides: Path | None
+) -> tuple[dict[str, list[Result]], list[str]]:
+    """Merge a manual-grades CSV last. Returns the new results and warnings."""
+    if overrides is None:
+        return results, []
+    warnings: list[str] = []
+    merged = {student: list(rows) for student, rows in results.items()}
+    with open(overrides, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        missing = {"student", "exercise", "points"} - set(reader.fieldnames or [])
+        if missing:
+            raise OverrideError(
+                f"{overrides} needs the columns student, exercise, points; missing {sorted(missing)}"
+            )
+        for number, row in enumerate(reader, start=2):
+            student = (row.get("student") or "").strip()
+            exercise = (row.get("exercise") or "").strip()
+            notebook = (row.get("notebook") or "").strip()
+            comment = (row.get("comment") or "").strip()
+            if "/" in exercise and not notebook:
+                notebook, exercise = exercise.split("/", 1)
+            try:
+                points = float(row["points"])
+            except (TypeError, ValueError):
+                raise OverrideError(
+                    f"{overrides}, line {number}: points {row['points']!r} is not a number"
+                ) from None
+            if student not in merged:
+                warnings.append(f"{overrides}, line {number}: no results for student {student!r}")
+                continue
+            hits = [
+                i
+                for i, r in enumerate(merged[student])
+                if r.exercise == exercise and (not notebook or r.notebook == notebook)
+            ]
+            if len(hits) != 1:
+                what = "no such exercise" if not hits else "ambiguous; add a notebook column"
+                warnings.append(f"{overrides}, line {number}: {exercise!r} for {student!r}: {what}")
+                continue
+            old = merged[student][hits[0]]
+            note = f"Manual grade: {points:g}/{old.max_points:g}" + (
+                f" ({comment})" if comment else ""
+            )
+            message = f"{note}. Automatic grade was {old.points:g} ({old.status}): {old.message}"
+            merged[student][hits[0]] = replace(old, points=points, message=message)
+    return merged, warnings
+
+
+def _column(r: Result) -> str:
+    return f"{r.notebook}/{r.exercise}"
+
+
+def _columns(release: list[ReleasedNotebook] | None, results: dict[str, list[Result]]) -> list[str]:
+    if release:
+        return [ex.key for rnb in release for ex in rnb.exercises]
+    seen: dict[str, None] = {}
+    for rows in results.values():
+        for r in rows:
+            seen.setdefault(_column(r))
+    return list(seen)
+
+
+def write_reports(
+    results: dict[str, list[Result]], out: Path, release: list[ReleasedNotebook] | None = None
+) -> list[Path]:
+    """Write the long and wide CSVs and the feedback pages. Returns the paths written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    long_path = out / "grades_long.csv"
+    with open(long_path, "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=LONG_COLUMNS)
+        writer.writeheader()
+        for student in sorted(results):
+            for r in results[student]:
+                writer.writerow(
+                    {**r.row(), "points": f"{r.points:g}", "max_points": f"{r.max_points:g}"}
+                )
+    written.append(long_path)
+    columns = _columns(release, results)
+    wide_path = out / "grades_wide.csv"
+    with open(wide_path, "w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(["student", *columns, "total", "max_total", "percent"])
+        for student in sorted(results):
+            by_column = {_column(r): r for r in results[student]}
+            total = sum(r.points for r in results[student])
+            max_total = sum(r.max_points for r in results[student])
+            percent = 100.0 * total / max_total if max_total else 0.0
+            cells = [f"{by_column[c].points:g}" if c in by_column else "" for c in columns]
+            writer.writerow([student, *cells, f"{total:g}", f"{max_total:g}", f"{percent:.2f}"])
+    written.append(wide_path)
+    feedback = out / "feedback"
+    feedback.mkdir(exist_ok=True)
+    for student, rows in results.items():
+        page = feedback / f"{safe_name(student)}.html"
+        page.write_text(feedback_html(student, rows), encoding="utf-8")
+        written.append(page)
+    return written
+
+
+_STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; color: #222; }
+table { border-collapse: collapse; width: 100%; margin-bottom: 2rem; }
+th, td { border-bottom: 1px solid #ddd; padding: .4rem .6rem; text-align: left; vertical-align: top; }
+td.num { text-align: right; white-space: nowrap; }
+.passed { color: #1a7f37; } .failed, .error, .timeout, .missing { color: #b42318; }
+pre { background: #f6f8fa; padding: .8rem; white-space: pre-wrap; border-radius: 4px; }
+"""
+
+
+def feedback_html(student: str, rows: list[Result]) -> str:
+    """A self-contained feedback page: the score table first, then the messages."""
+    esc = html.escape
+    total = sum(r.points for r in rows)
+    max_total = sum(r.max_points for r in rows)
+    lines = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>Feedback for {esc(student)}</title><style>{_STYLE}</style></head><body>",
+        f"<h1>Feedback for {esc(student)}</h1>",
+        f"<p><strong>Total: {total:g} / {max_total:g}</strong></p>",
+        "<table><tr><th>notebook</th><th>exercise</th><th>points</th><th>status</th><th>summary</th></tr>",
+    ]
+    for i, r in enumerate(rows):
+        first = r.message.splitlines()[0] if r.message else ""
+        lines.append(
+            f"<tr><td>{esc(r.notebook)}</td><td><a href='#m{i}'>{esc(r.exercise)}</a></td>"
+            f"<td class='num'>{r.points:g} / {r.max_points:g}</td>"
+            f"<td class='{esc(r.status)}'>{esc(r.status)}</td><td>{esc(first[:160])}</td></tr>"
+        )
+    lines.append("</table><h2>Messages</h2>")
+    for i, r in enumerate(rows):
+        lines.append(
+            f"<h3 id='m{i}'>{esc(r.notebook)} / {esc(r.exercise)}: "
+            f"<span class='{esc(r.status)}'>{esc(r.status)}</span></h3>"
+            f"<pre>{esc(r.message)}</pre>"
+        )
+    lines.append("</body></html>")
+    return "\n".join(lines) + "\n"
+
+
+def format_student(student: str, rows: list[Result]) -> str:
+    """Plain-text version of a student's feedback (for ``show``)."""
+    total = sum(r.points for r in rows)
+    max_total = sum(r.max_points for r in rows)
+    width = max([len(f"{r.notebook}/{r.exercise}") for r in rows] + [8])
+    out = [f"{student}: {total:g} / {max_total:g}", ""]
+    for r in rows:
+        out.append(
+            f"  {r.notebook + '/' + r.exercise:<{width}}  {r.points:>5g} / {r.max_points:<5g} {r.status}"
+        )
+    for r in rows:
+        if r.status == "passed" and not r.message.startswith("Manual"):
+            continue
+        out += ["", f"--- {r.notebook}/{r.exercise} ({r.status})", r.message]
+    return "\n".join(out)

@@ -1,0 +1,500 @@
+"""Grade submissions: graft each student's cells into the release, run, check, record.
+
+For each student, each released notebook and each exercise in it:
+
+1. find the student's cell by its tag (:mod:`minisac.grade.submission`);
+2. read it for calls to the reference implementation (:mod:`minisac.grade.references`);
+3. graft: the released notebook's code cells up to the exercise, with the instructor's setup
+   cells as released, the student's versions of the graded cells, and no check cells;
+4. run that in a fresh sandbox (:mod:`minisac.grade.sandbox`) and, in the grader, call the
+   exercise's ``minisac.check`` function on the student's function with this run's random seed
+   (:mod:`minisac.grade.remote`), then the hidden tests;
+5. record points, one of the statuses ``passed / failed / error / timeout / missing``, a short
+   message and the time it took.
+
+Results are cached per student under ``OUT/results/`` by a hash of their files and of everything
+that affects grades (release, minisac's code, hidden tests, limits), so a re-run only grades
+what changed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import importlib.util
+import io
+import json
+import multiprocessing
+import os
+import secrets
+import signal
+import threading
+import time
+import zlib
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from minisac.check import CheckFailed
+from minisac.grade import hidden as hidden_mod
+from minisac.grade import references as refs
+from minisac.grade import remote
+from minisac.grade.release import (
+    Exercise,
+    ReleasedNotebook,
+    check_takes_seed,
+    grading_mode,
+    load_release,
+)
+from minisac.grade.submission import (
+    StudentNotebook,
+    discover,
+    find_cells,
+    match_notebooks,
+    safe_name,
+    submission_hash,
+)
+
+__all__ = ["Result", "GradeConfig", "Grader", "grade_all", "fingerprint", "STATUSES"]
+
+GRADER_VERSION = "1"
+STATUSES = ("passed", "failed", "error", "timeout", "missing")
+_MINISAC = Path(__file__).resolve().parent.parent
+_MAX_MESSAGE = 4000
+
+
+@dataclass
+class Result:
+    student: str
+    notebook: str
+    exercise: str
+    points: float
+    max_points: float
+    status: str
+    message: str
+    duration: float
+
+    def row(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class GradeConfig:
+    exercises: Path
+    solutions: Path | None = None
+    limits: remote.Limits = field(default_factory=remote.Limits)
+    hidden_tests: Path | None = None
+    seed: int | None = None  # None: a fresh random seed for this run
+
+
+def _exercise_seed(run_seed: int, key: str) -> int:
+    return (run_seed + zlib.crc32(key.encode())) % (2**31)
+
+
+def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
+    """What, besides a student's files, decides their grades."""
+    digest = hashlib.sha256(f"minisac-grade {GRADER_VERSION}\n".encode())
+    for rnb in release:
+        digest.update(rnb.path.read_bytes())
+        for ex in rnb.exercises:
+            digest.update(f"{ex.key}={ex.points}\n".encode())
+    for path in sorted(_MINISAC.rglob("*.py")):
+        digest.update(str(path.relative_to(_MINISAC)).encode() + b"\0" + path.read_bytes())
+    digest.update(hidden_mod.hidden_tests_digest(config.hidden_tests).encode())
+    limits = config.limits
+    digest.update(
+        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.budget}".encode()
+    )
+    return digest.hexdigest()
+
+
+@contextlib.contextmanager
+def _alarm(deadline: float, timeout_s: float):
+    """Raise SandboxTimeout in the grader itself once the deadline (plus a grace) has passed."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        raise remote.SandboxTimeout(f"your code did not finish within {timeout_s:g} s")
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, max(deadline - time.monotonic(), 0.0) + 1.0)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@dataclass
+class _Prepared:
+    check: Callable | None
+    mode: str
+    takes_seed: bool
+    references: list[str]
+    problem: str | None = None
+
+
+class Grader:
+    """Grades submissions against one release. Holds one sandbox zygote; call :meth:`close`."""
+
+    def __init__(self, config: GradeConfig):
+        self.config = config
+        self.release = load_release(config.exercises, config.solutions)
+        self.hidden = (
+            hidden_mod.load_hidden_tests(config.hidden_tests) if config.hidden_tests else []
+        )
+        self.seed = config.seed if config.seed is not None else secrets.randbelow(2**31)
+        self.fixed_seed: int | None = None  # validate: use this seed for every exercise
+        self._prepared: dict[str, _Prepared] = {}
+        self._zygote: remote.Zygote | None = None
+        self._roots: dict[str, list[str]] = {}
+        self.landlock_abi = 0
+
+    # ------------------------------------------------------------------ setup
+
+    def zygote(self) -> remote.Zygote:
+        if self._zygote is None:
+            imports = sorted({m for rnb in self.release for m in rnb.imports})
+            self._zygote = remote.Zygote(imports)
+            self._zygote.start()
+            self.landlock_abi = int(self._zygote.info.get("landlock", 0))
+        return self._zygote
+
+    def close(self) -> None:
+        if self._zygote is not None:
+            self._zygote.cleanup()
+            self._zygote = None
+
+    def prepare(self, ex: Exercise) -> _Prepared:
+        if ex.key not in self._prepared:
+            try:
+                check = ex.resolve_check()
+                prepared = _Prepared(
+                    check,
+                    grading_mode(check),
+                    check_takes_seed(check),
+                    refs.references_for(ex, check),
+                )
+            except Exception as err:
+                prepared = _Prepared(
+                    None,
+                    "remote",
+                    False,
+                    [],
+                    f"the check {ex.check_name} cannot be imported: {err}",
+                )
+            self._prepared[ex.key] = prepared
+        return self._prepared[ex.key]
+
+    def read_roots(self, rnb: ReleasedNotebook) -> list[str]:
+        """Extra folders the sandbox may read: packages the setup cells import, --allow-read."""
+        if rnb.stem not in self._roots:
+            self._roots[rnb.stem] = self._find_read_roots(rnb)
+        return self._roots[rnb.stem]
+
+    def _find_read_roots(self, rnb: ReleasedNotebook) -> list[str]:
+        base = self.zygote().info.get("roots", [])
+        extra = list(self.config.limits.extra_read_roots)
+        for module in rnb.imports:
+            top = module.split(".")[0]
+            try:
+                spec = importlib.util.find_spec(top)
+            except (ImportError, ValueError):
+                continue
+            if spec is None:
+                continue
+            places = list(spec.submodule_search_locations or [])
+            if not places and spec.origin and os.path.isabs(spec.origin):
+                places = [os.path.dirname(spec.origin)]
+            for place in places:
+                real = os.path.realpath(place)
+                if not any(real == b or real.startswith(b.rstrip("/") + "/") for b in base):
+                    extra.append(real)
+        return sorted(set(extra))
+
+    # ------------------------------------------------------------------ grading
+
+    def grade_student(self, student: str, files: list[Path]) -> list[Result]:
+        matched = match_notebooks(self.release, files)
+        results = []
+        for rnb in self.release:
+            results += self.grade_notebook(student, rnb, matched.get(rnb.stem))
+        return results
+
+    def grade_notebook(
+        self, student: str, rnb: ReleasedNotebook, snb: StudentNotebook | None
+    ) -> list[Result]:
+        def every(status: str, message: str) -> list[Result]:
+            return [
+                Result(student, rnb.stem, ex.id, 0.0, ex.points, status, message, 0.0)
+                for ex in rnb.exercises
+            ]
+
+        if snb is None:
+            return every("missing", f"no notebook for {rnb.name} was found in your submission")
+        if snb.error:
+            return every("error", snb.error)
+        found = find_cells(snb, rnb)
+        return [self.grade_exercise(student, rnb, ex, found) for ex in rnb.exercises]
+
+    def job_cells(self, rnb: ReleasedNotebook, ex: Exercise, found: dict) -> list[tuple]:
+        cells = []
+        for cell in rnb.cells[: ex.cell_index + 1]:
+            if cell.cell_type != "code" or cell.check_for or cell.skipped:
+                continue
+            if cell.exercise == ex.id:
+                cells.append(("target", ex.id, found[ex.id][0]))
+            elif cell.exercise:
+                cells.append(
+                    ("student", cell.exercise, found.get(cell.exercise, (cell.source,))[0])
+                )
+            else:
+                cells.append(("setup", str(cell.index), cell.source))
+        return cells
+
+    def warm_up(self) -> None:
+        """Start the sandbox zygote and import every check, so that no exercise pays for it."""
+        self.zygote()
+        for rnb in self.release:
+            self.read_roots(rnb)
+            for ex in rnb.exercises:
+                self.prepare(ex)
+
+    def grade_exercise(
+        self, student: str, rnb: ReleasedNotebook, ex: Exercise, found: dict
+    ) -> Result:
+        prepared = self.prepare(ex)
+        zygote, read_roots = self.zygote(), self.read_roots(rnb)
+        start = time.monotonic()
+
+        def result(status: str, message: str, points: float = 0.0) -> Result:
+            if len(message) > _MAX_MESSAGE:
+                message = message[:_MAX_MESSAGE] + " …"
+            duration = round(time.monotonic() - start, 3)
+            return Result(student, rnb.stem, ex.id, points, ex.points, status, message, duration)
+
+        if ex.id not in found:
+            return result(
+                "missing",
+                f"no cell tagged exercise:{ex.id} in your notebook (and no cell defining "
+                f"`{ex.function}`). Copy the exercise cell from the released notebook back in.",
+            )
+        source, how = found[ex.id]
+        note = ""
+        if how != "tag":
+            note = f"\n(Your cell was found by its {how}: its tag exercise:{ex.id} was missing.)"
+        if prepared.problem or not ex.function:
+            return result("error", f"grader problem: {prepared.problem or ex.problems}")
+        setup_sources = [
+            c.source
+            for c in rnb.cells[: ex.cell_index]
+            if c.cell_type == "code" and not c.exercise and not c.check_for
+        ]
+        findings = refs.find_delegation(
+            [source], setup_sources, prepared.references, forbid_checks=prepared.mode == "sandbox"
+        )
+        if findings:
+            return result("failed", _delegation_message(ex, findings[0].describe()) + note)
+
+        seed = self.fixed_seed if self.fixed_seed is not None else _exercise_seed(self.seed, ex.key)
+        spec = {
+            "cells": self.job_cells(rnb, ex, found),
+            "function": ex.function,
+            "forbidden": prepared.references,
+            "mode": prepared.mode,
+            "check": f"{prepared.check.__module__}.{prepared.check.__name__}",
+            "check_kwargs": ex.check_kwargs,
+            "takes_seed": prepared.takes_seed,
+            "seed": seed,
+            "cell_budget_s": self.config.limits.budget,
+        }
+        limits = self.config.limits
+        deadline = start + limits.timeout_s
+        session = remote.Session(zygote, limits, read_roots, deadline)
+        try:
+            with _alarm(deadline, limits.timeout_s):
+                status, message = self._run(session, spec, prepared, rnb, ex, seed)
+                if status == "passed" or session.delegations:
+                    used = session.final_delegations()
+                    if used:
+                        status = "failed"
+                        message = _delegation_message(
+                            ex, f"your code called `{sorted(used)[0]}` while it was graded"
+                        )
+        except CheckFailed as err:
+            status, message = "failed", str(err)
+        except remote.SandboxFailure as err:
+            status, message = err.status, err.message
+        except remote.ProtocolError as err:
+            status, message = "error", f"the grading sandbox sent a bad answer: {err}"
+        except Exception as err:
+            status = "error"
+            message = (
+                f"the check could not use what your code returned: {type(err).__name__}: {err}"
+            )
+        finally:
+            session.close()
+        points = ex.points if status == "passed" else 0.0
+        return result(status, message + note, points)
+
+    def _run(self, session, spec, prepared, rnb, ex, seed) -> tuple[str, str]:
+        ready = session.start(spec)
+        if prepared.mode == "sandbox":
+            _, status, message = ready.value
+            return status, message
+        kwargs = dict(ex.check_kwargs)
+        if prepared.takes_seed:
+            kwargs["seed"] = seed
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            prepared.check(ready.value, **kwargs)
+        lines = [line for line in out.getvalue().splitlines() if line.strip()]
+        message = lines[-1] if lines else "passed"
+        for test in self.hidden:
+            if not test.applies_to(rnb.stem, ex.id):
+                continue
+            try:
+                with contextlib.redirect_stdout(io.StringIO()):
+                    test.fn(ready.value, seed)
+            except remote.SandboxFailure as err:
+                err.message += f" (in the hidden test '{test.name}')"
+                raise
+            except Exception:
+                return "failed", f"the hidden test '{test.name}' failed"
+        return "passed", message
+
+
+def _delegation_message(ex: Exercise, what: str) -> str:
+    return (
+        f"{ex.id}: 0 points, because {what}. This exercise asks you to write it yourself; "
+        "a check that compares the reference with itself says nothing about your code."
+    )
+
+
+# --------------------------------------------------------------------------- many students
+
+_WORKER: Grader | None = None
+
+
+def _init_worker(config: GradeConfig, seed: int) -> None:
+    global _WORKER
+    _WORKER = Grader(dataclasses.replace(config, seed=seed))
+    _WORKER.warm_up()
+    import atexit
+
+    atexit.register(_WORKER.close)
+
+
+def _work(student: str, files: list[str]) -> tuple[str, list[Result], float]:
+    assert _WORKER is not None
+    start = time.monotonic()
+    rows = _WORKER.grade_student(student, [Path(f) for f in files])
+    return student, rows, time.monotonic() - start
+
+
+def _summary(rows: list[Result]) -> str:
+    counts = {s: sum(r.status == s for r in rows) for s in STATUSES}
+    return ", ".join(f"{n} {s}" for s, n in counts.items() if n)
+
+
+def grade_all(
+    config: GradeConfig,
+    submissions: Path,
+    out: Path,
+    *,
+    jobs: int = 1,
+    students: list[str] | None = None,
+    force: bool = False,
+    progress: Callable[[str], None] = print,
+) -> dict[str, list[Result]]:
+    """Grade every student in ``submissions`` (or only ``students``), caching under ``out``.
+
+    Returns every student's results (cached or new). ``--student`` implies regrading them.
+    """
+    out = Path(out)
+    cache_dir = out / "results"
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    release = load_release(config.exercises, config.solutions)
+    seed = config.seed if config.seed is not None else secrets.randbelow(2**31)
+    print_ = progress
+    fp = fingerprint(config, release)
+    everyone = discover(submissions)
+    if students:
+        unknown = sorted(set(students) - set(everyone))
+        if unknown:
+            raise KeyError(f"no submission for {', '.join(unknown)} in {submissions}")
+    results: dict[str, list[Result]] = {}
+    todo: list[tuple[str, list[Path], str]] = []
+    total = len(everyone)
+    done = 0
+    for name, files in everyone.items():
+        key = hashlib.sha256((fp + submission_hash(files, Path(submissions))).encode()).hexdigest()
+        cache = cache_dir / f"{safe_name(name)}.json"
+        regrade = force or (students is not None and name in students)
+        if not regrade and cache.exists():
+            try:
+                cached = json.loads(cache.read_text(encoding="utf-8"))
+                if cached.get("key") == key and cached.get("student") == name:
+                    results[name] = [Result(**row) for row in cached["rows"]]
+                    done += 1
+                    rows = results[name]
+                    print_(f"[{done}/{total}] {name}: {_points(rows)} (cached)")
+                    continue
+            except (ValueError, KeyError, TypeError):
+                pass
+        if students is not None and name not in students:
+            continue
+        todo.append((name, files, key))
+
+    def record(name: str, rows: list[Result], key: str, seconds: float) -> None:
+        nonlocal done
+        results[name] = rows
+        payload = {
+            "student": name,
+            "key": key,
+            "seed": seed,
+            "graded_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "files": [str(p) for p in everyone[name]],
+            "rows": [r.row() for r in rows],
+        }
+        target = cache_dir / f"{safe_name(name)}.json"
+        tmp = target.with_suffix(".tmp")
+        tmp.write_text(json.dumps(payload, indent=1), encoding="utf-8")
+        tmp.replace(target)
+        done += 1
+        print_(f"[{done}/{total}] {name}: {_points(rows)} ({_summary(rows)}) in {seconds:.1f} s")
+
+    keys = {name: key for name, _, key in todo}
+    if jobs <= 1 or len(todo) <= 1:
+        grader = Grader(dataclasses.replace(config, seed=seed))
+        try:
+            if todo:
+                grader.warm_up()
+            for name, files, key in todo:
+                t0 = time.monotonic()
+                record(name, grader.grade_student(name, files), key, time.monotonic() - t0)
+        finally:
+            grader.close()
+    else:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(config, seed)
+        ) as pool:
+            futures = [pool.submit(_work, name, [str(f) for f in files]) for name, files, _ in todo]
+            for future in as_completed(futures):
+                name, rows, seconds = future.result()
+                record(name, rows, keys[name], seconds)
+    meta = {"seed": seed, "students": sorted(everyone), "submissions": str(submissions)}
+    (out / "run.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
+    return {name: results[name] for name in everyone if name in results}
+
+
+def _points(rows: list[Result]) -> str:
+    got = sum(r.points for r in rows)
+    total = sum(r.max_points for r in rows)
+    return f"{got:g}/{total:g}"

@@ -1,0 +1,18 @@
+"""Hidden tests for exercise 00, used by tests/test_grade.py (copied to a temporary folder).
+
+A real course keeps such a folder outside the repository; this one only exercises the grader.
+"""
+
+import numpy as np
+
+from minisac.grade import hidden_test
+
+SECRET = "hidden-test-secret-7f3a"  # the crafted attacker tries to read this file
+
+
+@hidden_test("soft_policy_improvement")
+def does_not_modify_its_input(fn, seed):
+    Q = np.random.default_rng(seed).normal(size=(4, 3)) * 5.0
+    before = Q.copy()
+    fn(Q, 0.5)
+    assert np.array_equal(Q, before), "the function changed Q in place"
