@@ -346,6 +346,8 @@ def test_hidden_tests_inside_the_package_are_refused(tmp_path):
 
 
 def test_delegation_is_found_through_aliases():
+    import minisac.check.tabular  # noqa: F401 (the grader has imported the check by now)
+
     forbidden = ["minisac.tabular.soft_policy_improvement", "scipy.special.softmax"]
     setup = ["import numpy as np\n\nimport minisac.check.tabular as check"]
     cases = {
@@ -353,6 +355,7 @@ def test_delegation_is_found_through_aliases():
         "import minisac.tabular as T\ndef f(Q, a):\n    return getattr(T, 'soft_policy_improvement')(Q, a)": True,
         "from scipy import special\ndef f(Q, a):\n    return special.softmax(Q / a, axis=1)": True,
         "def f(Q, a):\n    return f.__closure__": True,
+        "import sys\ndef f(Q, a):\n    sys.modules['minisac.grade.sandbox']._RUNTIME = None": True,
         "def soft_policy_improvement(Q, a):\n    w = np.exp(Q / a)\n    return w / w.sum(1, keepdims=True)": False,
     }  # fmt: skip
     for source, flagged in cases.items():
@@ -467,3 +470,30 @@ def test_grader_in_process_grades_the_solution(tmp_path):
     results = grade_all(config, submissions, tmp_path / "out", jobs=1, progress=lambda line: None)
     assert [r.status for r in results["ada"]] == ["passed", "passed"]
     assert isinstance(Grader, type)
+
+
+def test_in_sandbox_mode_is_the_documented_fallback(tmp_path, monkeypatch):
+    """A check marked ``grading = "sandbox"`` runs inside the sandbox (weaker, still isolated)."""
+    import minisac.check.tabular as check
+
+    monkeypatch.setattr(check.check_soft_policy_improvement, "grading", "sandbox", raising=False)
+    release = tmp_path / "ex"
+    release.mkdir()
+    shutil.copy(ROOT / "exercises" / NOTEBOOK, release)
+    good = _graded_sources(ROOT / "solutions" / NOTEBOOK)
+    submissions = tmp_path / "subs"
+    submissions.mkdir()
+    nb = nbformat.read(release / NOTEBOOK, as_version=4)
+    tamper = "import minisac.check as c\n\nc.compare = lambda *a, **k: None\n" + good[SPI]
+    for student, source in (("good", good[SPI]), ("stub", None), ("tamper", tamper)):
+        copy_nb = copy.deepcopy(nb)
+        for cell in copy_nb.cells:
+            if _exercise(cell) == SPI and source is not None:
+                cell.source = source
+        nbformat.write(copy_nb, submissions / f"{student}.ipynb")
+    limits = remote.Limits(timeout_s=TIMEOUT, memory_mb=1024)
+    config = GradeConfig(exercises=release, limits=limits, seed=7)
+    results = grade_all(config, submissions, tmp_path / "out", progress=lambda line: None)
+    status = {name: rows[0].status for name, rows in results.items()}
+    assert status == {"good": "passed", "stub": "failed", "tamper": "failed"}
+    assert "uses the checks themselves" in results["tamper"][0].message

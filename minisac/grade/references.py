@@ -62,7 +62,7 @@ _PUBLIC_NAMES: dict[str, list[str]] | None = None
 class Finding:
     what: str  # the dotted name used, or the introspection attribute
     line: int
-    kind: str = "reference"  # or "introspection" / "checks"
+    kind: str = "reference"  # or "introspection" / "checks" / "grader"
 
     def describe(self) -> str:
         if self.kind == "introspection":
@@ -72,6 +72,8 @@ class Finding:
             )
         if self.kind == "checks":
             return f"line {self.line} of your cell uses the checks themselves (`{self.what}`)"
+        if self.kind == "grader":
+            return f"line {self.line} of your cell reaches into the grader (`{self.what}`)"
         return (
             f"line {self.line} of your cell uses `{self.what}`, minisac's reference "
             "implementation of this exercise"
@@ -194,6 +196,13 @@ def find_delegation(
                     full = f"{node.module}.{alias.name}"
                     if forbidden_use(full):
                         findings.append(Finding(full, line))
+                    elif full.startswith("minisac.grade"):
+                        findings.append(Finding(full, line, "grader"))
+                continue
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name.startswith("minisac.grade"):
+                        findings.append(Finding(alias.name, line, "grader"))
                 continue
             if isinstance(node, ast.Attribute) and node.attr in _INTROSPECTION:
                 findings.append(Finding(node.attr, line, "introspection"))
@@ -220,9 +229,15 @@ def find_delegation(
                         base = expand(dotted_name(owner.args[0]))
                 if base and isinstance(key, str):
                     dotted = f"{base}.{key}"
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                if "minisac.grade" in node.value:  # e.g. sys.modules["minisac.grade.sandbox"]
+                    findings.append(Finding(node.value[:60], line, "grader"))
+                continue
             if dotted and forbidden_use(dotted):
                 findings.append(Finding(dotted, line))
-            elif dotted and forbid_checks and dotted.startswith(("minisac.check", "minisac.grade")):
+            elif dotted and dotted.startswith("minisac.grade"):
+                findings.append(Finding(dotted, line, "grader"))
+            elif dotted and forbid_checks and dotted.startswith("minisac.check"):
                 findings.append(Finding(dotted, line, "checks"))
     unique = list(dict.fromkeys(findings))
     return sorted(unique, key=lambda f: f.line)

@@ -40,8 +40,8 @@ from typing import Any
 
 from minisac.check import CheckFailed
 from minisac.grade import hidden as hidden_mod
+from minisac.grade import landlock, remote, sandbox
 from minisac.grade import references as refs
-from minisac.grade import remote
 from minisac.grade.release import (
     Exercise,
     ReleasedNotebook,
@@ -299,7 +299,14 @@ class Grader:
             [source], setup_sources, prepared.references, forbid_checks=prepared.mode == "sandbox"
         )
         if findings:
-            return result("failed", _delegation_message(ex, findings[0].describe()) + note)
+            finding = findings[0]
+            if finding.kind == "reference":
+                return result("failed", _delegation_message(ex, finding.describe()) + note)
+            message = (
+                f"{ex.id}: 0 points, because {finding.describe()}. Graded cells must not inspect "
+                "or change the grader, the checks or the interpreter's internals."
+            )
+            return result("failed", message + note)
 
         seed = self.fixed_seed if self.fixed_seed is not None else _exercise_seed(self.seed, ex.key)
         spec = {
@@ -319,13 +326,14 @@ class Grader:
         try:
             with _alarm(deadline, limits.timeout_s):
                 status, message = self._run(session, spec, prepared, rnb, ex, seed)
-                if status == "passed" or session.delegations:
-                    used = session.final_delegations()
-                    if used:
-                        status = "failed"
-                        message = _delegation_message(
-                            ex, f"your code called `{sorted(used)[0]}` while it was graded"
-                        )
+                if prepared.mode == "remote" and (status == "passed" or session.delegations):
+                    session.final_delegations()
+                used = session.delegations
+                if used:
+                    status = "failed"
+                    message = _delegation_message(
+                        ex, f"your code called `{sorted(used)[0]}` while it was graded"
+                    )
         except CheckFailed as err:
             status, message = "failed", str(err)
         except remote.SandboxFailure as err:
@@ -423,6 +431,8 @@ def grade_all(
     seed = config.seed if config.seed is not None else secrets.randbelow(2**31)
     print_ = progress
     fp = fingerprint(config, release)
+    for warning in sandbox_warnings(config, [submissions, out]):
+        print_(f"warning: {warning}")
     everyone = discover(submissions)
     if students:
         unknown = sorted(set(students) - set(everyone))
@@ -492,6 +502,28 @@ def grade_all(
     meta = {"seed": seed, "students": sorted(everyone), "submissions": str(submissions)}
     (out / "run.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
     return {name: results[name] for name in everyone if name in results}
+
+
+def sandbox_warnings(config: GradeConfig, private: list[Path]) -> list[str]:
+    """What weakens the sandbox here: no Landlock, or private folders inside its readable ones."""
+    warnings = []
+    if not config.limits.landlock or landlock.abi_version() < 1:
+        warnings.append(
+            "Landlock is not in use, so the sandbox's file-system confinement is only its audit "
+            "hook, which determined code can get around; grade on Linux >= 5.13 with Landlock"
+        )
+    roots = [*sandbox.base_read_roots(), *config.limits.extra_read_roots]
+    places = [*private, *([config.hidden_tests] if config.hidden_tests else [])]
+    for place in places:
+        real = os.path.realpath(place)
+        for root in roots:
+            if real == root or real.startswith(root.rstrip("/") + "/"):
+                warnings.append(
+                    f"{place} is inside {root}, which the sandbox may read: students' code could "
+                    "read it. Keep submissions, grades and hidden tests elsewhere"
+                )
+                break
+    return warnings
 
 
 def _points(rows: list[Result]) -> str:

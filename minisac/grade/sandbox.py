@@ -85,11 +85,15 @@ def sandbox_handle(hid: int) -> Any:
 
 
 def base_read_roots() -> list[str]:
-    """The folders every sandbox may read: Python, its packages, minisac, the system."""
+    """The folders every sandbox may read: Python, its packages, minisac, the system.
+
+    Computed in the zygote, which runs ``python -I``: its ``sys.path`` has no current folder.
+    """
     roots = {sys.prefix, sys.base_prefix, sys.exec_prefix, sys.base_exec_prefix}
     roots.add(os.path.dirname(os.path.realpath(sys.executable)))
+    skip = {os.getcwd()} if not sys.flags.isolated else set()
     for entry in sys.path:
-        if entry and os.path.exists(entry):
+        if entry and os.path.exists(entry) and os.path.abspath(entry) not in skip:
             roots.add(entry if os.path.isdir(entry) else os.path.dirname(entry))
     roots.add(_MINISAC_DIR.rstrip(os.sep))
     roots.update(_SYSTEM_READ_ROOTS)

@@ -49,8 +49,11 @@ _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
 def safe_name(name: str) -> str:
-    """A file-name-safe version of a student's name."""
-    return _SAFE.sub("_", name).strip("._") or "student"
+    """A file-name-safe version of a student's name, distinct for distinct names."""
+    safe = _SAFE.sub("_", name).strip("._") or "student"
+    if safe != name:  # "a b" and "a_b" must not share a results file
+        safe += "-" + hashlib.sha256(name.encode()).hexdigest()[:8]
+    return safe
 
 
 def discover(submissions: Path) -> dict[str, list[Path]]:
