@@ -10,6 +10,10 @@ environment step, automatic α, one torch thread, CPU, buffer 1e6 (minisac's buf
 preallocated; SB3's too). PointMaze uses HER ('future', k = 4) in both. After ``--warmup``
 random steps (learning_starts), ``--steps`` environment steps with updates are timed.
 
+Timing uses the process's CPU time (``time.process_time``), so "steps/s" means steps per
+second of one busy core: on a machine shared with other jobs, wall-clock rates swing with the
+load, CPU time much less. With one torch thread the two agree on an idle machine.
+
 The update rate is also compared with the machine's dense-matmul ceiling: the FLOPs of one
 update (all matrix multiplies of the forward and backward passes, counted below) divided by the
 time of one update, relative to the GFLOP/s of a large float32 matmul on one thread, measured
@@ -60,7 +64,7 @@ def minisac_steps_per_s(
     original = mt.SAC.update
 
     def timed_update(self, batch, return_floats=True):  # record the wall time of each update
-        marks.append(time.perf_counter())
+        marks.append(time.process_time())
         return original(self, batch, return_floats)
 
     mt.SAC.update = timed_update
@@ -88,7 +92,7 @@ def sb3_steps_per_s(env_id: str, warmup: int, steps: int, seed: int = 0) -> floa
 
         def _on_step(self) -> bool:
             if self.num_timesteps > warmup:
-                self.marks.append(time.perf_counter())
+                self.marks.append(time.process_time())
             return True
 
     env = gym.make(env_id)
@@ -149,10 +153,10 @@ def matmul_ceiling_gflops(n: int = 256, k: int = 1024, repeats: int = 200) -> fl
     a, b = torch.randn(n, k), torch.randn(k, n)
     for _ in range(10):
         a @ b
-    t = time.perf_counter()
+    t = time.process_time()
     for _ in range(repeats):
         a @ b
-    return 2 * n * k * n * repeats / (time.perf_counter() - t) / 1e9
+    return 2 * n * k * n * repeats / (time.process_time() - t) / 1e9
 
 
 def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
@@ -178,10 +182,10 @@ def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
     batch = buffer.sample(256, rng)
     for _ in range(10):
         agent.update(batch, return_floats=False)
-    t = time.perf_counter()
+    t = time.process_time()
     for _ in range(repeats):
         agent.update(batch, return_floats=False)
-    return repeats / (time.perf_counter() - t), obs_dim, act_dim
+    return repeats / (time.process_time() - t), obs_dim, act_dim
 
 
 def main() -> None:

@@ -120,3 +120,14 @@ def test_non_finite_loss_stops_with_a_report_and_a_checkpoint(tmp_path, monkeypa
     assert (tmp_path / "nan/checkpoint_nonfinite.pt").exists()
     report = json.loads((tmp_path / "nan/nonfinite.json").read_text())
     assert report["step"] == 200 and "batch" in report
+
+
+def test_plot_run_draws_a_run_folder(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from minisac.plots import plot_run
+
+    train(tiny(tmp_path / "p", steps=400))
+    fig = plot_run(tmp_path / "p", smoothing=2)
+    assert len(fig.axes) == 6
