@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: course test setup lint exercises gallery clean
+.PHONY: course test setup browser lint exercises gallery clean
 
 $(STAMP): environment.lock pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "minisac needs Python 3.11, found " + sys.version' \
@@ -18,7 +18,11 @@ $(STAMP): environment.lock pyproject.toml
 	$(BIN)/python -m ipykernel install --user --name minisac --display-name "Python (minisac)"
 	touch $(STAMP)
 
-setup: $(STAMP)
+# The browser tests drive Debian's Chromium (Playwright's own browser download cannot work here).
+browser:
+	@command -v chromium >/dev/null 2>&1 || (apt-get update && apt-get install -y chromium fonts-noto-color-emoji)
+
+setup: $(STAMP) browser
 
 course: setup
 	MUJOCO_GL=egl $(BIN)/jupyter lab notebooks/00_setup_check.ipynb
@@ -30,6 +34,10 @@ test: setup
 lint: setup
 	$(BIN)/ruff check minisac tests
 	$(BIN)/ruff format --check minisac tests
+
+# Retake the README gallery (docs/gallery/*.png) with the browser tests.
+gallery: setup
+	MINISAC_GALLERY=1 MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/e2e -p no:cacheprovider
 
 exercises: setup
 	$(BIN)/python -m minisac.exercises build

@@ -59,6 +59,16 @@ class Question:
 
 
 _LETTERS = "ABCDEFGHIJ"
+# ipywidgets gives every radio option a one-line, fixed-height label: a long option wraps onto
+# the next one and hides its radio button. Let the quiz's options grow with their text.
+_QUIZ_CSS = (
+    "<style>"
+    ".minisac-quiz .widget-radio-box label {height: auto; line-height: 1.4; white-space: normal;"
+    " display: flex; align-items: flex-start; margin: 3px 0;}"
+    ".minisac-quiz .widget-radio-box input {order: -1; flex: none; float: none; margin-top: 0.2em;}"
+    ".minisac-quiz .minisac-quiz-feedback .widget-html-content {line-height: 1.4;}"
+    "</style>"
+)
 
 
 class Quiz:
@@ -98,7 +108,7 @@ class Quiz:
         """The interactive quiz as one ipywidgets ``VBox``."""
         import ipywidgets as w
 
-        blocks = [w.HTML(f"<h4>{html.escape(self.title)}</h4>")]
+        blocks = [w.HTML(f"<h4>{html.escape(self.title)}</h4>{_QUIZ_CSS}")]
         for n, q in enumerate(self.questions):
             blocks.append(self._question_widget(w, n, q))
         box = w.VBox(blocks)

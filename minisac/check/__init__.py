@@ -22,6 +22,14 @@ __all__ = ["CheckFailed", "NotImplementedYet", "call_student", "compare", "passe
 class CheckFailed(AssertionError):
     """An exercise check found a wrong answer. The message is meant for the student."""
 
+    def _render_traceback_(self) -> list[str]:
+        # IPython shows this instead of a traceback: the student needs the message, not the
+        # frames of the checking code.
+        return [
+            f"{type(self).__name__}: {line}" if i == 0 else line
+            for i, line in enumerate(str(self).splitlines())
+        ]
+
 
 class NotImplementedYet(CheckFailed):
     """The exercise still raises NotImplementedError."""
