@@ -146,7 +146,7 @@ def test_actor_updates_reach_soft_policy_improvement_of_a_fixed_critic():
     Q = rng.normal(size=(N_STATES, N_ACTIONS)) * 2.0
     q_values = torch.tensor(Q, dtype=torch.float32)[None]  # one critic: (1, S, A)
     logits = torch.zeros(N_STATES, N_ACTIONS, requires_grad=True)
-    optimizer = torch.optim.Adam([logits], lr=0.05)
+    optimizer = torch.optim.SGD([logits], lr=20.0)  # Adam jitters near an exact optimum
     for _ in range(1200):
         log_probs = F.log_softmax(logits, dim=-1)
         loss = actor_loss(log_probs, q_values, ALPHA, probs=log_probs.exp())
@@ -165,7 +165,7 @@ def test_temperature_updates_reach_the_target_entropy():
     target_entropy = 0.5
     logits = torch.zeros(N_STATES, N_ACTIONS, requires_grad=True)
     log_alpha = torch.zeros((), requires_grad=True)
-    actor_opt = torch.optim.Adam([logits], lr=0.05)
+    actor_opt = torch.optim.SGD([logits], lr=20.0)
     alpha_opt = torch.optim.Adam([log_alpha], lr=0.01)
     for _ in range(2000):
         log_probs = F.log_softmax(logits, dim=-1)
