@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     grade = verbs.add_parser(
         "grade", help="grade a folder with one sub-folder or notebook per student"
     )
-    grade.add_argument("submissions", type=Path)
+    grade.add_argument("submissions", type=Path, help="one sub-folder or .ipynb file per student")
     release_options(grade)
     limit_options(grade, 60.0)
     grade.add_argument(

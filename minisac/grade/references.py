@@ -37,6 +37,22 @@ KNOWN_REFERENCES: dict[str, tuple[str, ...]] = {
         "minisac.tabular.soft_value",
         "minisac.tabular.soft_policy_evaluation",
     ),
+    # Stage 1: the references do not share the exercises' names. (Better declared as
+    # REFERENCES in minisac/check/stage1.py; kept here until they are.)
+    "minisac.check.stage1.check_reparameterised_sample": (
+        "minisac.distributions.TanhNormal",
+        "minisac.distributions.TanhNormal.rsample_with_pre_tanh",
+        "minisac.distributions.TanhNormal.rsample_with_log_prob",
+    ),
+    "minisac.check.stage1.check_tanh_log_jacobian": ("minisac.distributions.log1m_tanh_sq",),
+    "minisac.check.stage1.check_squashed_log_prob": (
+        "minisac.distributions.TanhNormal",
+        "minisac.distributions.TanhNormal.log_prob",
+    ),
+    "minisac.check.stage1.check_entropy_estimate": (
+        "minisac.distributions.TanhNormal",
+        "minisac.distributions.TanhNormal.entropy_estimate",
+    ),
 }
 _NOT_REFERENCES = {"exercises", "__main__", "__init__", "quiz", "widgets", "plots"}
 _INTROSPECTION = {

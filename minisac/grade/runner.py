@@ -19,6 +19,7 @@ what changed.
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import dataclasses
 import hashlib
@@ -101,7 +102,8 @@ def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
         digest.update(rnb.path.read_bytes())
         for ex in rnb.exercises:
             digest.update(f"{ex.key}={ex.points}\n".encode())
-    for path in sorted(_MINISAC.rglob("*.py")):
+    checks = {ex.check_name.rpartition(".")[0] for rnb in release for ex in rnb.exercises}
+    for path in _minisac_sources(checks | {"minisac.grade", "minisac.check"}):
         digest.update(str(path.relative_to(_MINISAC)).encode() + b"\0" + path.read_bytes())
     digest.update(hidden_mod.hidden_tests_digest(config.hidden_tests).encode())
     limits = config.limits
@@ -109,6 +111,39 @@ def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
         f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.budget}".encode()
     )
     return digest.hexdigest()
+
+
+def _module_file(name: str) -> Path | None:
+    parts = name.split(".")[1:]
+    package = _MINISAC.joinpath(*parts, "__init__.py")
+    if package.is_file():
+        return package
+    module = _MINISAC.joinpath(*parts).with_suffix(".py") if parts else None
+    return module if module is not None and module.is_file() else None
+
+
+def _minisac_sources(modules: set[str]) -> list[Path]:
+    """The files of these minisac modules and of every minisac module they import (by AST)."""
+    seen: set[Path] = set()
+    todo = [m for m in modules if m == "minisac" or m.startswith("minisac.")]
+    todo += [f"minisac.grade.{p.stem}" for p in _MINISAC.joinpath("grade").glob("*.py")]
+    while todo:
+        path = _module_file(todo.pop())
+        if path is None or path in seen:
+            continue
+        seen.add(path)
+        try:
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+        except (SyntaxError, OSError):
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                todo += [a.name for a in node.names if a.name.startswith("minisac")]
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                if node.module.startswith("minisac"):
+                    todo.append(node.module)
+                    todo += [f"{node.module}.{a.name}" for a in node.names]
+    return sorted(seen)
 
 
 @contextlib.contextmanager

@@ -71,10 +71,17 @@ def validate(
                 stub = grader.grade_exercise("stub", rnb, ex, stub_cells)
                 if stub.status == "passed" or stub.points > 0:
                     bad.append("the released stub passes its check")
-                mode = grader.prepare(ex).mode
+                prepared = grader.prepare(ex)
+                mode = prepared.mode
+                if prepared.check is not None and not prepared.takes_seed:
+                    bad.append(
+                        f"{ex.check_name} has no `seed` parameter, so the grader cannot draw "
+                        "fresh inputs for it"
+                    )
                 line = (
                     f"{'ok ' if not bad else 'BAD'} {ex.key} ({ex.points:g} points, {mode} check): "
-                    f"solution passes {len(seed_list)} seeds, stub gets '{stub.status}'"
+                    f"solution passes (seeds {', '.join(map(str, seed_list))}), "
+                    f"stub gets '{stub.status}'"
                 )
                 progress(line if not bad else f"BAD {ex.key}: " + "; ".join(bad))
                 problems += [f"{ex.key}: {b}" for b in bad]
