@@ -587,8 +587,8 @@ md(r"""
 The greedy-looking improvement step of soft policy iteration, $\pi \leftarrow
 \operatorname{softmax}(Q/\alpha)$, is thus replaced in SAC by gradient descent on a loss whose
 minimum is that same policy. With a continuous action the sum over actions becomes one
-reparameterised sample, but the minimiser is the same. (The gap stops shrinking near
-$10^{-7}$: that is the resolution of float32 probabilities, not of the method.)
+reparameterised sample, but the minimiser is the same. (Run it longer and the gap stops
+shrinking near $10^{-7}$: that is the resolution of float32 probabilities, not of the method.)
 
 A practical remark: this actor uses plain gradient descent. The loss is averaged over eight
 states, so its gradient is small and a large step size (20) is stable. With Adam instead, the
