@@ -359,6 +359,8 @@ class Session:
         raise ProtocolError(f"unexpected reply {tag!r}")
 
     def _send(self, message: Any) -> None:
+        if self.sock is None:
+            raise GraderError("this sandbox session is already closed")
         try:
             payload = wire.dumps_trusted(message)
         except Exception as err:

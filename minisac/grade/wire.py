@@ -105,7 +105,10 @@ def recv(sock, deadline: float | None = None, limit: int = MAX_MESSAGE) -> bytes
     """Receive one message. Raises EOFError, TimeoutError or ProtocolError (too large)."""
     (n,) = _HEADER.unpack(_recv_exact(sock, _HEADER.size, deadline))
     if n > limit:
-        raise ProtocolError(f"a message of {n} bytes is over the limit of {limit} bytes")
+        raise ProtocolError(
+            f"an answer of {n / 1e6:.0f} MB is over the limit of {limit / 1e6:.0f} MB "
+            "(does your code return something huge?)"
+        )
     return _recv_exact(sock, n, deadline)
 
 
