@@ -50,6 +50,16 @@ class Question:
         if not 0 <= self.answer < len(self.options):
             raise ValueError(f"answer index {self.answer} is not an option of {self.prompt!r}")
 
+    def shuffled(self, rng) -> Question:
+        """The same question with its options in a random order (``rng``: numpy Generator)."""
+        order = [int(i) for i in rng.permutation(len(self.options))]
+        return Question(
+            self.prompt,
+            [self.options[i] for i in order],
+            order.index(self.answer),
+            [self.explanations[i] for i in order],
+        )
+
     def feedback(self, choice: int) -> str:
         """The text shown after choosing option ``choice`` (0-based)."""
         if not 0 <= choice < len(self.options):
@@ -74,10 +84,19 @@ _QUIZ_CSS = (
 class Quiz:
     """A list of questions shown as widgets in JupyterLab, with a static fallback."""
 
-    def __init__(self, questions: Sequence[Question], title: str = "Quiz") -> None:
+    def __init__(
+        self, questions: Sequence[Question], title: str = "Quiz", shuffle: int | None = None
+    ) -> None:
+        """``shuffle``: a seed to put each question's options in a fixed random order (so that
+        questions written with the right answer first do not all have answer A)."""
         if not questions:
             raise ValueError("a quiz needs at least one question")
         self.questions = list(questions)
+        if shuffle is not None:
+            import numpy as np
+
+            rng = np.random.default_rng(shuffle)
+            self.questions = [q.shuffled(rng) for q in self.questions]
         self.title = title
 
     def check(self, index: int, choice: int) -> str:
