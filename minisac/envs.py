@@ -82,7 +82,9 @@ def is_goal_space(space: spaces.Space) -> bool:
 
 def check_env_id(env_id: str) -> None:
     """Raise ValueError for an unknown id, suggesting the closest registered names."""
-    register_robotics()
+    if env_id in gym.registry:
+        return
+    register_robotics()  # slow import: only when the id is not a core Gymnasium one
     if env_id in gym.registry:
         return
     close = difflib.get_close_matches(env_id, list(gym.registry), n=5, cutoff=0.5)

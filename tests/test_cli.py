@@ -79,3 +79,68 @@ def test_verbs_are_registered_and_extensible():
         assert args.command == "hello" and args.name == "x"
     finally:
         del COMMANDS["hello"]
+
+
+def test_sigint_then_resume_continues_exactly(tmp_path):
+    """A real Ctrl-C: the run stops at the episode end with a checkpoint; --resume finishes it
+    with the same rows as an uninterrupted run."""
+    import csv
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    def command(out, *extra):
+        return [
+            sys.executable,
+            "-m",
+            "minisac",
+            "train",
+            "--env",
+            "Pendulum-v1",
+            "--steps",
+            "1400",
+            "--seed",
+            "2",
+            "--out",
+            str(out),
+            "--hidden",
+            "32",
+            "32",
+            "--batch-size",
+            "32",
+            "--learning-starts",
+            "200",
+            "--checkpoint-every",
+            "200",
+            "--eval-every",
+            "600",
+            "--eval-episodes",
+            "1",
+            "--save-buffer",
+            "--no-progress",
+            *extra,
+        ]
+
+    def rows(path):
+        with open(path) as f:
+            return [{k: v for k, v in r.items() if k != "time_s"} for r in csv.DictReader(f)]
+
+    straight = subprocess.run(command(tmp_path / "a"), capture_output=True, text=True)
+    assert straight.returncode == 0, straight.stderr
+    proc = subprocess.Popen(command(tmp_path / "b"), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    progress = tmp_path / "b" / "progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (
+        progress.exists() and len(progress.read_text().splitlines()) >= 3
+    ):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err.decode()
+    interrupted = rows(progress)
+    assert 2 <= len(interrupted) < 5  # stopped early, at an episode end
+    resumed = subprocess.run(command(tmp_path / "b", "--resume"), capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    for name in ("progress.csv", "eval.csv"):
+        assert rows(tmp_path / "a" / name) == rows(tmp_path / "b" / name)

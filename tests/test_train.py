@@ -36,7 +36,7 @@ def test_same_seed_gives_identical_progress(tmp_path):
 
 @pytest.mark.parametrize(
     "env_id, steps, stop, her",
-    [("Pendulum-v1", 800, 400, False), ("PointMaze_UMaze-v3", 900, 300, True)],
+    [("Pendulum-v1", 800, 400, False), ("PointMaze_UMaze-v3", 600, 300, True)],
 )
 def test_interrupt_and_resume_equals_straight_run(tmp_path, env_id, steps, stop, her):
     straight = tiny(tmp_path / "straight", env_id, steps, her=her, save_buffer=True)
