@@ -223,7 +223,7 @@ def run_episodes(
         done, ret, length, success = False, 0.0, 0, False
         while not done:
             if video:
-                frames.append(env.render())
+                frames.append(_render(env, env_id))
             action = agent.act(obs, deterministic=True)
             obs, reward, terminated, truncated, info = env.step(bounds.to_env(action))
             ret += float(reward)
@@ -244,6 +244,13 @@ def run_episodes(
         "mean_length": float(np.mean(lengths)),
         "returns": [float(r) for r in returns],
     }
+
+
+def _render(env, env_id: str):
+    try:
+        return env.render()
+    except Exception as err:  # noqa: BLE001  (e.g. pygame missing for classic-control envs)
+        raise ValueError(f"cannot render {env_id} offscreen for --video: {err}") from err
 
 
 def _write_video(path: str, frames: list, fps: int) -> None:
