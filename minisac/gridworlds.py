@@ -262,23 +262,31 @@ def plot_policy(grid: Grid, pi, ax=None, title: str | None = None, color: str = 
     pi = np.asarray(pi, dtype=np.float64)
     walls = np.array([[ch == "#" for ch in row] for row in grid.layout], dtype=float)
     ax.imshow(walls, cmap="Greys", vmin=0, vmax=1.4)
+    xs, ys, us, vs = [], [], [], []
     for s, (r, c) in enumerate(grid.cells):
         if s == grid.goal:
             ax.text(c, r, "G", ha="center", va="center", weight="bold", color="tab:green")
             continue
         for a, (dr, dc) in enumerate(_MOVES):
-            p = pi[s, a]
-            if p > 0.02:
-                ax.arrow(
-                    c,
-                    r,
-                    0.42 * p * dc,
-                    0.42 * p * dr,
-                    head_width=0.12 * np.sqrt(p),
-                    length_includes_head=True,
-                    color=color,
-                    alpha=0.4 + 0.6 * p,
-                )
+            if pi[s, a] > 0.02:  # arrow length ∝ probability (a sure move: 0.85 cells)
+                xs.append(c)
+                ys.append(r)
+                us.append(0.85 * pi[s, a] * dc)
+                vs.append(0.85 * pi[s, a] * dr)
+    ax.quiver(
+        xs,
+        ys,
+        us,
+        vs,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        color=color,
+        width=0.006,
+        headwidth=3.5,
+        headlength=4.0,
+        headaxislength=3.5,
+    )
     r, c = grid.cells[grid.start]
     ax.text(c - 0.42, r - 0.3, "S", fontsize=8, weight="bold", color="tab:blue")
     ax.set_xticks([])
