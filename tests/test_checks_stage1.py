@@ -6,10 +6,10 @@ import io
 import math
 from pathlib import Path
 
-import nbformat
 import pytest
 import torch
 import torch.nn.functional as F
+from notebook_checks import run_notebook_checks
 
 from minisac import distributions as D
 from minisac.check import CheckFailed, NotImplementedYet
@@ -375,27 +375,8 @@ def test_entropy_quadrature_matches_monte_carlo():
 NOTEBOOK = "01_gaussian_policies_exercises.ipynb"
 
 
-def _run_notebook_checks(path: Path) -> dict[str, Exception | None]:
-    namespace: dict = {"__name__": "__main__"}
-    outcomes: dict[str, Exception | None] = {}
-    for cell in nbformat.read(path, as_version=4).cells:
-        if cell.cell_type != "code" or cell.source.lstrip().startswith(("%", "!")):
-            continue
-        check_id = cell.metadata.get("minisac", {}).get("check")
-        with contextlib.redirect_stdout(io.StringIO()):
-            if check_id is None:
-                exec(compile(cell.source, str(path), "exec"), namespace)
-                continue
-            try:
-                exec(compile(cell.source, str(path), "exec"), namespace)
-                outcomes[check_id] = None
-            except CheckFailed as err:
-                outcomes[check_id] = err
-    return outcomes
-
-
 def test_stage1_solution_passes_and_stub_fails():
-    passed = _run_notebook_checks(ROOT / "solutions" / NOTEBOOK)
+    passed = run_notebook_checks(ROOT / "solutions" / NOTEBOOK)
     expected_ids = {
         "gaussian_log_prob",
         "reparameterised_sample",
@@ -405,7 +386,7 @@ def test_stage1_solution_passes_and_stub_fails():
     }
     assert set(passed) == expected_ids
     assert all(v is None for v in passed.values()), passed
-    failed = _run_notebook_checks(ROOT / "exercises" / NOTEBOOK)
+    failed = run_notebook_checks(ROOT / "exercises" / NOTEBOOK)
     assert set(failed) == expected_ids
     for check_id, err in failed.items():
         assert isinstance(err, NotImplementedYet), (check_id, err)

@@ -1,13 +1,11 @@
 """The stage-2 checks accept minisac's reference, name each typical mistake, and greet a stub
 with "not implemented yet"; the stage-2 solution notebook passes its checks and its stub fails."""
 
-import contextlib
-import io
 from pathlib import Path
 
-import nbformat
 import pytest
 import torch
+from notebook_checks import run_notebook_checks
 
 from minisac import losses
 from minisac.check import CheckFailed, NotImplementedYet
@@ -352,26 +350,6 @@ def test_temperature_mistakes_are_named(wrong, named):
 # ----------------------------------------------------------------------------------------------
 # The solution notebook and its generated stub
 # ----------------------------------------------------------------------------------------------
-def _run_notebook_checks(path: Path) -> dict[str, Exception | None]:
-    """Execute a notebook's code cells in order; return each check cell's outcome."""
-    namespace: dict = {"__name__": "__main__"}
-    outcomes: dict[str, Exception | None] = {}
-    for cell in nbformat.read(path, as_version=4).cells:
-        if cell.cell_type != "code" or cell.source.lstrip().startswith(("%", "!")):
-            continue
-        check_id = cell.metadata.get("minisac", {}).get("check")
-        with contextlib.redirect_stdout(io.StringIO()):
-            if check_id is None:
-                exec(compile(cell.source, str(path), "exec"), namespace)
-                continue
-            try:
-                exec(compile(cell.source, str(path), "exec"), namespace)
-                outcomes[check_id] = None
-            except CheckFailed as err:
-                outcomes[check_id] = err
-    return outcomes
-
-
 EXERCISES = {
     "soft_bellman_target",
     "critic_loss",
@@ -382,10 +360,10 @@ EXERCISES = {
 
 
 def test_solution_notebook_passes_every_check_and_stub_fails_each():
-    passed = _run_notebook_checks(SOLUTION)
+    passed = run_notebook_checks(SOLUTION)
     assert set(passed) == EXERCISES
     assert all(v is None for v in passed.values()), passed
-    failed = _run_notebook_checks(ROOT / "exercises" / SOLUTION.name)
+    failed = run_notebook_checks(ROOT / "exercises" / SOLUTION.name)
     assert set(failed) == EXERCISES
     for check_id, err in failed.items():
         assert isinstance(err, NotImplementedYet), (check_id, err)

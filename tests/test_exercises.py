@@ -1,14 +1,13 @@
 """The exercise convention: solutions/ → exercises/ is generated, stubs hold no solution text,
 markers are validated, and every check passes on the solution and fails helpfully on the stub."""
 
-import contextlib
-import io
 from pathlib import Path
 
 import nbformat
 import pytest
+from notebook_checks import run_notebook_checks
 
-from minisac.check import CheckFailed, NotImplementedYet
+from minisac.check import NotImplementedYet
 from minisac.exercises import BEGIN, END, MarkerError, build_all, build_notebook, strip_solution
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,31 +83,11 @@ def test_bad_markers_are_refused_with_file_and_line(source, message, tmp_path):
     assert "bad.ipynb, cell 0, line" in str(info.value)
 
 
-def _run_notebook_checks(path: Path) -> dict[str, Exception | None]:
-    """Execute a notebook's code cells in order; return each check cell's outcome."""
-    namespace: dict = {"__name__": "__main__"}
-    outcomes: dict[str, Exception | None] = {}
-    for cell in nbformat.read(path, as_version=4).cells:
-        if cell.cell_type != "code" or cell.source.lstrip().startswith(("%", "!")):
-            continue
-        check_id = cell.metadata.get("minisac", {}).get("check")
-        with contextlib.redirect_stdout(io.StringIO()):
-            if check_id is None:
-                exec(compile(cell.source, str(path), "exec"), namespace)
-                continue
-            try:
-                exec(compile(cell.source, str(path), "exec"), namespace)
-                outcomes[check_id] = None
-            except CheckFailed as err:
-                outcomes[check_id] = err
-    return outcomes
-
-
 def test_foundation_checks_pass_on_solution_and_fail_on_stub():
     solution = ROOT / "solutions" / "00_soft_backups.ipynb"
-    passed = _run_notebook_checks(solution)
+    passed = run_notebook_checks(solution)
     assert passed and all(v is None for v in passed.values()), passed
-    failed = _run_notebook_checks(ROOT / "exercises" / solution.name)
+    failed = run_notebook_checks(ROOT / "exercises" / solution.name)
     assert set(failed) == set(passed)
     for check_id, err in failed.items():
         assert isinstance(err, NotImplementedYet), (check_id, err)
