@@ -3,6 +3,7 @@
 A run folder holds::
 
     config.json      every setting, package version, git commit, command line, date
+    COMMAND.txt      the command line, seed, git commit and date, for people (a line per resume)
     progress.csv     one row per finished training episode (losses averaged over its updates)
     eval.csv         one row per evaluation (deterministic actions tanh(mean))
     checkpoint.pt    agent + optimisers + RNG states + counters (written at episode ends)
@@ -25,10 +26,12 @@ import datetime
 import importlib.metadata
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -351,6 +354,21 @@ def _config_record(config: TrainConfig, command: list[str] | None) -> dict:
     }
 
 
+def _write_command_file(path: Path, record: dict, resumed_at: int | None) -> None:
+    """COMMAND.txt: how the run was made, for a person reading results/ (config.json has all)."""
+    lines = [
+        shlex.join(str(part) for part in record["command"]),
+        f"seed: {record['seed']}",
+        f"git commit: {record['git_commit']}",
+        f"date: {record['date']}",
+    ]
+    if resumed_at is None or not path.exists():
+        path.write_text("\n".join(lines) + "\n")
+    else:
+        with path.open("a") as f:
+            f.write(f"resumed at step {resumed_at}: " + "; ".join(lines) + "\n")
+
+
 def train(
     config: TrainConfig,
     resume: bool = False,
@@ -419,14 +437,24 @@ def train(
         buffer_path = run_dir / "buffer.pt"
         if ckpt.get("buffer_saved") and buffer_path.exists():
             buffer.load_state_dict(torch.load(buffer_path, weights_only=False))
+        else:
+            warnings.warn(
+                f"{run_dir} has no saved replay buffer (train with --save-buffer to keep it): "
+                f"resuming at step {step} with an empty buffer, so updates wait for "
+                f"{cfg.batch_size} new transitions and the run will not match an uninterrupted "
+                f"one exactly.",
+                stacklevel=2,
+            )
         _truncate_csv(run_dir / "progress.csv", PROGRESS_FIELDS, step)
         _truncate_csv(run_dir / "eval.csv", EVAL_FIELDS, step)
         obs, _ = env.reset()
     else:
         obs, _ = env.reset(seed=config.seed)
         env.action_space.seed(config.seed)
+    record = _config_record(config, command)
     with (run_dir / "config.json").open("w") as f:
-        json.dump(_config_record(config, command), f, indent=2, default=str)
+        json.dump(record, f, indent=2, default=str)
+    _write_command_file(run_dir / "COMMAND.txt", record, resumed_at=step if resume else None)
 
     progress = CsvLog(run_dir / "progress.csv", PROGRESS_FIELDS)
     evals = CsvLog(run_dir / "eval.csv", EVAL_FIELDS)

@@ -131,3 +131,16 @@ def test_plot_run_draws_a_run_folder(tmp_path):
     train(tiny(tmp_path / "p", steps=400))
     fig = plot_run(tmp_path / "p", smoothing=2)
     assert len(fig.axes) == 6
+
+
+def test_command_file_records_the_command_and_each_resume(tmp_path):
+    command = ["python", "-m", "minisac", "train", "--env", "Pendulum-v1", "--seed", "3"]
+    config = tiny(tmp_path / "run", steps=400)
+    train(config, stop_after=200, command=command)
+    lines = (tmp_path / "run/COMMAND.txt").read_text().splitlines()
+    assert lines[0] == "python -m minisac train --env Pendulum-v1 --seed 3"
+    assert lines[1] == "seed: 3" and lines[2].startswith("git commit: ")
+    with pytest.warns(UserWarning, match="no saved replay buffer"):
+        train(config, resume=True, command=command)
+    lines = (tmp_path / "run/COMMAND.txt").read_text().splitlines()
+    assert len(lines) == 5 and lines[4].startswith("resumed at step 200: python -m minisac")
