@@ -225,6 +225,60 @@ register("evaluate", add_evaluate_arguments, run_evaluate, "evaluate a run folde
 
 
 # ----------------------------------------------------------------------------------------------
+# sweep
+# ----------------------------------------------------------------------------------------------
+def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", help="a sweep spec, SPEC.toml or SPEC.json (see minisac.sweep)")
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="local worker processes, one run each (default: one per CPU)",
+    )
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument(
+        "--address", default=None, help="Ray cluster address (default: start Ray locally)"
+    )
+    p.add_argument("--dry-run", action="store_true", help="print the runs and their state")
+    p.add_argument(
+        "--aggregate", action="store_true", help="only (re)write out/sweep.csv from the runs"
+    )
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    """Exit status: 0 all runs finished, 1 some failed, 130 interrupted (Ctrl-C)."""
+    from minisac.sweep import aggregate, describe_plan, load_spec, run_sweep
+
+    sweep = load_spec(args.spec)
+    if args.dry_run:
+        print(describe_plan(sweep))
+        return 0
+    if args.aggregate:
+        print(f"wrote {aggregate(sweep)}")
+        return 0
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address is for --backend ray.")
+    command = ["python", "-m", "minisac", *sys.argv[1:]]
+    try:
+        outcomes = run_sweep(sweep, args.workers, args.backend, args.address, command)
+    except KeyboardInterrupt:
+        print("interrupted; run the same command again to resume.", file=sys.stderr)
+        return 130
+    failed = [o for o in outcomes if o.status == "failed"]
+    interrupted = [o for o in outcomes if o.status == "interrupted"]
+    print(f"wrote {sweep.out / 'sweep.csv'}")
+    for outcome in failed:
+        print(f"failed: {outcome.name}: {outcome.error}", file=sys.stderr)
+    if failed:
+        print(f"{len(failed)} of {len(outcomes)} runs failed.", file=sys.stderr)
+        return 1
+    return 130 if interrupted else 0
+
+
+register("sweep", add_sweep_arguments, run_sweep_command, "run a grid of settings x seeds")
+
+
+# ----------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="minisac", description="minisac: Soft Actor-Critic")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -1,4 +1,4 @@
-"""Plotting helpers for run folders written by ``minisac train``."""
+"""Plotting helpers for run folders written by ``minisac train`` and sweeps (``minisac sweep``)."""
 
 from __future__ import annotations
 
@@ -81,3 +81,51 @@ def plot_run(run_dir: str | Path, smoothing: int = 10, axes=None):
     fig.suptitle(run_dir.name)
     fig.tight_layout()
     return fig
+
+
+def _band(values: np.ndarray, standard_error: bool) -> tuple[float, float]:
+    """(low, high) around the mean: ± one standard error, or the min–max range."""
+    if not standard_error:
+        return float(values.min()), float(values.max())
+    mean = float(values.mean())
+    se = float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else 0.0
+    return mean - se, mean + se
+
+
+def plot_bands(rows: list[dict], x: str = "step", y: str = "mean_return", group="alpha", ax=None):
+    """Mean of ``y`` over seeds against ``x``, one line per value of ``group``, with a band.
+
+    ``rows`` are dicts such as :func:`minisac.sweep.load_sweep` returns. The band is ± one
+    standard error of the mean over seeds (sample std / √n) for a group with at least 3 seeds,
+    and the min–max range over seeds for a group with fewer (a standard error from 2 values
+    means little); the legend says which, and n. The number of seeds of a group is the most
+    rows it has at one ``x``. Rows with the same ``group`` value and ``x`` are pooled whatever
+    their other columns, so for a grid of several keys, filter the rows first (e.g.
+    ``[r for r in rows if r["tau"] == 0.005]``). ``group=None`` pools all rows in one line.
+    Groups appear in the order of their first row. Returns the matplotlib Axes.
+    """
+    import matplotlib.pyplot as plt
+
+    if not rows:
+        raise ValueError("plot_bands: no rows to plot.")
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    groups: dict = {}
+    for row in rows:
+        key = row[group] if group is not None else y
+        groups.setdefault(key, {}).setdefault(row[x], []).append(float(row[y]))
+    for key, by_x in groups.items():
+        xs = sorted(by_x)
+        n = max(len(v) for v in by_x.values())
+        standard_error = n >= 3
+        means = [float(np.mean(by_x[v])) for v in xs]
+        low, high = zip(*(_band(np.asarray(by_x[v]), standard_error) for v in xs), strict=True)
+        band = "±1 s.e." if standard_error else "min–max"
+        name = f"{group}={key}" if group is not None else y
+        (line,) = ax.plot(xs, means, label=f"{name} (n={n}, {band})")
+        ax.fill_between(xs, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel(x)
+    ax.set_ylabel(f"{y} (mean over seeds)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
