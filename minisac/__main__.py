@@ -105,6 +105,12 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=_positive_int, default=10)
     p.add_argument("--checkpoint-every", type=_positive_int, default=10_000)
     p.add_argument("--save-buffer", action="store_true", help="also checkpoint the buffer")
+    p.add_argument(
+        "--snapshot-every",
+        type=_non_negative_int,
+        default=0,
+        help="keep the agent every N steps in DIR/snapshots/ (0: never)",
+    )
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
     p.add_argument(
@@ -161,6 +167,7 @@ def config_from_args(args: argparse.Namespace):
         eval_episodes=args.eval_episodes,
         checkpoint_every=args.checkpoint_every,
         save_buffer=args.save_buffer,
+        snapshot_every=args.snapshot_every,
         torch_threads=args.threads,
         progress_bar=False if args.no_progress else None,
         env_kwargs=args.env_kwargs,

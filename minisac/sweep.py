@@ -136,6 +136,7 @@ SETTINGS: dict[str, Callable] = {
     "eval_episodes": _integer,
     "checkpoint_every": _integer,
     "save_buffer": _boolean,
+    "snapshot_every": _integer,
     "torch_threads": _integer,
     "env_kwargs": _table,
     # SACConfig

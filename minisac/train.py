@@ -8,6 +8,8 @@ A run folder holds::
     eval.csv         one row per evaluation (deterministic actions tanh(mean))
     checkpoint.pt    agent + optimisers + RNG states + counters (written at episode ends)
     buffer.pt        the replay buffer, only with ``save_buffer=True``
+    snapshots/       step_0010000.pt, ...: the agent every ``snapshot_every`` steps (analyses
+                     of how the critic and policy change over training; see ``load_agent``)
 
 **Exact resume.** Checkpoints are written at episode boundaries (after the last transition of
 an episode is stored, before the next reset), so the environment's only state is its random
@@ -77,6 +79,7 @@ class TrainConfig:
     eval_episodes: int = 10
     checkpoint_every: int = 10_000
     save_buffer: bool = False
+    snapshot_every: int = 0  # 0: no snapshots
     torch_threads: int = 1
     progress_bar: bool | None = None  # None: only when stderr is a terminal
     env_kwargs: dict = field(default_factory=dict)
@@ -95,6 +98,10 @@ class TrainConfig:
         if not isinstance(self.eval_every, int | np.integer) or self.eval_every < 0:
             raise ValueError(
                 f"eval_every must be >= 0 (0 = only at the end), got {self.eval_every}."
+            )
+        if not isinstance(self.snapshot_every, int | np.integer) or self.snapshot_every < 0:
+            raise ValueError(
+                f"snapshot_every must be >= 0 (0 = no snapshots), got {self.snapshot_every}."
             )
         if not isinstance(self.seed, int | np.integer) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}.")
@@ -273,10 +280,28 @@ def _write_video(path: str, frames: list, fps: int) -> None:
         ) from err
 
 
-def load_agent(run_dir: str | Path, device: str = "cpu") -> tuple[SAC, TrainConfig]:
-    """The agent saved in ``run_dir/checkpoint.pt`` and the run's TrainConfig."""
+def snapshot_path(run_dir: str | Path, step: int) -> Path:
+    """Where the snapshot of ``run_dir`` at ``step`` lives (``snapshot_every`` runs only)."""
+    return Path(run_dir) / "snapshots" / f"step_{step:07d}.pt"
+
+
+def snapshot_steps(run_dir: str | Path) -> list[int]:
+    """The steps at which ``run_dir`` holds snapshots, in increasing order."""
+    return sorted(int(p.stem.removeprefix("step_")) for p in Path(run_dir).glob("snapshots/*.pt"))
+
+
+def load_agent(
+    run_dir: str | Path, device: str = "cpu", step: int | None = None
+) -> tuple[SAC, TrainConfig]:
+    """The agent saved in ``run_dir/checkpoint.pt`` (or its snapshot at ``step``) and the config."""
     run_dir = Path(run_dir)
-    ckpt_path = run_dir / "checkpoint.pt"
+    ckpt_path = run_dir / "checkpoint.pt" if step is None else snapshot_path(run_dir, step)
+    if step is not None and not ckpt_path.exists():
+        steps = snapshot_steps(run_dir)
+        raise ValueError(
+            f"{run_dir} has no snapshot at step {step}; it has "
+            + (f"snapshots at steps {steps}." if steps else "none (train with snapshot_every).")
+        )
     if not ckpt_path.exists():
         raise ValueError(f"{run_dir} has no checkpoint.pt; is it a minisac run folder?")
     ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
@@ -483,6 +508,12 @@ def train(
         if config.save_buffer and path == ckpt_path:
             _atomic_save(buffer.state_dict(), run_dir / "buffer.pt")
 
+    def save_snapshot() -> None:
+        path = snapshot_path(run_dir, step)
+        path.parent.mkdir(exist_ok=True)
+        snapshot = {"config": config.to_dict(), "obs_dim": obs_dim, "act_dim": act_dim}
+        _atomic_save({**snapshot, "step": step, "agent": agent.state_dict()}, path)
+
     def run_eval() -> dict:
         result = run_episodes(
             agent, config.env_id, config.eval_episodes, eval_seed, config.env_kwargs
@@ -543,6 +574,8 @@ def train(
 
                 if config.eval_every and step % config.eval_every == 0:
                     last_eval = run_eval()
+                if config.snapshot_every and step % config.snapshot_every == 0:
+                    save_snapshot()
                 if bar is not None:
                     bar.update(1)
 

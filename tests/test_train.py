@@ -9,7 +9,7 @@ import torch
 
 import minisac.sac
 from minisac.sac import SACConfig
-from minisac.train import TrainConfig, evaluate, load_agent, read_csv, train
+from minisac.train import TrainConfig, evaluate, load_agent, read_csv, snapshot_steps, train
 
 torch.set_num_threads(1)
 
@@ -144,3 +144,23 @@ def test_command_file_records_the_command_and_each_resume(tmp_path):
         train(config, resume=True, command=command)
     lines = (tmp_path / "run/COMMAND.txt").read_text().splitlines()
     assert len(lines) == 5 and lines[4].startswith("resumed at step 200: python -m minisac")
+
+
+def test_snapshots_keep_the_agent_during_training(tmp_path):
+    train(tiny(tmp_path / "run", steps=600, snapshot_every=200))
+    assert snapshot_steps(tmp_path / "run") == [200, 400, 600]
+    early, _ = load_agent(tmp_path / "run", step=200)
+    final, _ = load_agent(tmp_path / "run", step=600)
+    last, _ = load_agent(tmp_path / "run")
+    assert all(
+        torch.equal(p, q)
+        for p, q in zip(final.actor.parameters(), last.actor.parameters(), strict=True)
+    )
+    assert not all(
+        torch.equal(p, q)
+        for p, q in zip(early.actor.parameters(), last.actor.parameters(), strict=True)
+    )
+    with pytest.raises(
+        ValueError, match=r"no snapshot at step 300; it has snapshots at steps \[200"
+    ):
+        load_agent(tmp_path / "run", step=300)
