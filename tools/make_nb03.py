@@ -567,8 +567,9 @@ for step in range(1000):
 pi_actor = F.softmax(logits, dim=-1).detach().double().numpy()
 print("actor after 1000 steps:")
 print(tidy(pi_actor))
-print(f"max |pi_actor - softmax(Q/alpha)| = {np.abs(pi_actor - pi_improved).max():.1e}")
-assert np.abs(pi_actor - pi_improved).max() < 1e-3
+gap = np.abs(pi_actor - pi_improved).max()
+print("max |pi_actor - softmax(Q/alpha)| below 1e-6:", gap < 1e-6)  # float32 resolution ~1e-7
+assert gap < 1e-3
 assert all(p.grad is None for p in critic.parameters())  # the critic received no gradient
 """)
 
