@@ -5,8 +5,9 @@ import io
 from pathlib import Path
 
 import nbformat
+import pytest
 
-from minisac.check import CheckFailed
+from minisac.check import CheckFailed, NotImplementedYet
 
 
 def run_notebook_checks(path: Path) -> dict[str, Exception | None]:
@@ -31,3 +32,38 @@ def run_notebook_checks(path: Path) -> dict[str, Exception | None]:
             except CheckFailed as err:
                 outcomes[check_id] = err
     return outcomes
+
+
+def check_contract_tests(references: list, seeds: list[int]) -> tuple:
+    """The three tests every exercise check must pass, for a stage's (check, reference) pairs.
+
+    Use in a test module as
+    ``test_accepts, test_stub, test_crash = check_contract_tests(REFERENCES, SEEDS)``:
+    each check accepts the reference on every seed, calls a stub "not implemented yet", and
+    reports a crash in the student's code as a failed check that names the exception.
+    """
+    ids = {"ids": lambda x: x.__name__}
+
+    @pytest.mark.parametrize("seed", seeds)
+    @pytest.mark.parametrize(("check", "reference"), references, **ids)
+    def test_check_accepts_reference(check, reference, seed, capsys):
+        check(reference, seed=seed)
+        assert capsys.readouterr().out.startswith("✅")
+
+    @pytest.mark.parametrize(("check", "reference"), references, **ids)
+    def test_stub_is_not_implemented_yet(check, reference):
+        def stub(*args, **kwargs):
+            raise NotImplementedError()
+
+        with pytest.raises(NotImplementedYet, match="not implemented yet"):
+            check(stub)
+
+    @pytest.mark.parametrize(("check", "reference"), references, **ids)
+    def test_crash_is_reported(check, reference):
+        def crashes(*args, **kwargs):
+            raise KeyError("next_state")
+
+        with pytest.raises(CheckFailed, match="raised KeyError"):
+            check(crashes)
+
+    return test_check_accepts_reference, test_stub_is_not_implemented_yet, test_crash_is_reported

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from notebook_checks import run_notebook_checks
+from notebook_checks import check_contract_tests, run_notebook_checks
 
 from minisac import analysis, her, losses
 from minisac.buffer import Batch, GoalLayout, ReplayBuffer
@@ -140,29 +140,9 @@ REFERENCES = [
 ]
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-@pytest.mark.parametrize(("check", "reference"), REFERENCES, ids=lambda x: x.__name__)
-def test_check_accepts_reference(check, reference, seed, capsys):
-    check(reference, seed=seed)
-    assert capsys.readouterr().out.startswith("✅")
-
-
-@pytest.mark.parametrize(("check", "reference"), REFERENCES, ids=lambda x: x.__name__)
-def test_stub_is_not_implemented_yet(check, reference):
-    def stub(*args, **kwargs):
-        raise NotImplementedError()
-
-    with pytest.raises(NotImplementedYet, match="not implemented yet"):
-        check(stub)
-
-
-@pytest.mark.parametrize(("check", "reference"), REFERENCES, ids=lambda x: x.__name__)
-def test_crash_is_reported(check, reference):
-    def crashes(*args, **kwargs):
-        raise KeyError("next_state")
-
-    with pytest.raises(CheckFailed, match="raised KeyError"):
-        check(crashes)
+test_check_accepts_reference, test_stub_is_not_implemented_yet, test_crash_is_reported = (
+    check_contract_tests(REFERENCES, SEEDS)
+)
 
 
 # ----------------------------------------------------------------------------------------------
