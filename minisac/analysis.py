@@ -24,8 +24,9 @@ critic, or the exact value from the oracle); ``bootstrap = 0`` counts the observ
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-__all__ = ["soft_returns"]
+__all__ = ["critic_vs_monte_carlo", "policy_rollouts", "soft_returns"]
 
 
 def soft_returns(
@@ -68,3 +69,122 @@ def soft_returns(
         returns[..., t] = rewards[..., t] + gamma * next_value  # G_t = r_t + γ V̂(s_{t+1})
         next_value = returns[..., t] - alpha * log_probs[..., t]  # V̂(s_t) = G_t − α log π(a_t|s_t)
     return returns
+
+
+def policy_rollouts(
+    agent,
+    env_id: str,
+    seeds,
+    steps: int,
+    deterministic: bool = False,
+    torch_seed: int = 0,
+    action_noise: float = 0.0,
+    env_kwargs: dict | None = None,
+) -> dict:
+    """Roll ``agent``'s policy out in one environment per seed, all envs stepped together.
+
+    Each env is made with ``max_episode_steps=steps`` (so a time limit shorter than ``steps``,
+    such as Pendulum's 200, does not cut the rollout) and reset with its seed; a rollout that
+    terminates early keeps its last state for the remaining steps with reward 0 (``alive``
+    says which steps are real). Actions are ``a ~ π(·|s)`` (``deterministic``: ``tanh(μ(s))``)
+    in [−1, 1], drawn from a torch generator seeded with ``torch_seed`` (the global torch
+    stream is left alone); ``action_noise`` adds N(0, σ²) to the action before the clip to
+    [−1, 1] and the map to the env's bounds (``log_probs`` stay those of the policy's action).
+
+    Returns a dict of float64 arrays: ``obs`` (N, steps, obs_dim), the state each action was
+    taken in; ``actions`` (N, steps, act_dim); ``rewards``, ``log_probs`` (log π(a_t|s_t)) and
+    ``alive`` (N, steps); ``terminated`` (N,) bool.
+    """
+    from minisac.distributions import ActionBounds
+    from minisac.envs import make_env
+
+    seeds = [int(s) for s in seeds]
+    envs = [make_env(env_id, max_episode_steps=int(steps), **(env_kwargs or {})) for _ in seeds]
+    bounds = ActionBounds.from_space(envs[0].action_space)
+    obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)])
+    n, act_dim = len(seeds), bounds.act_dim
+    out = {
+        "obs": np.zeros((n, steps, obs.shape[1])),
+        "actions": np.zeros((n, steps, act_dim)),
+        "rewards": np.zeros((n, steps)),
+        "log_probs": np.zeros((n, steps)),
+        "alive": np.zeros((n, steps), dtype=bool),
+    }
+    done = np.zeros(n, dtype=bool)
+    generator = torch.Generator().manual_seed(int(torch_seed))
+    noise_rng = np.random.default_rng(int(torch_seed))
+    param = agent.actor.head.weight
+    for t in range(steps):
+        with torch.no_grad():
+            dist = agent.actor(torch.as_tensor(obs, dtype=param.dtype, device=param.device))
+            u = dist.loc + dist.scale * torch.randn(
+                dist.loc.shape, generator=generator, dtype=dist.loc.dtype
+            )  # (N, d) pre-tanh sample
+            if deterministic:
+                u = dist.loc
+            action = torch.tanh(u)
+            log_prob = dist._log_prob_from_pre_tanh(u)  # (N,), exact also where tanh(u) is ±1
+        action = action.cpu().double().numpy()
+        out["obs"][:, t] = obs
+        out["actions"][:, t] = action
+        out["log_probs"][:, t] = log_prob.cpu().double().numpy()
+        out["alive"][:, t] = ~done
+        if action_noise:
+            action = np.clip(action + action_noise * noise_rng.standard_normal(action.shape), -1, 1)
+        for i, env in enumerate(envs):
+            if done[i]:
+                continue
+            next_obs, reward, terminated, truncated, _ = env.step(bounds.to_env(action[i]))
+            out["rewards"][i, t] = float(reward)
+            obs[i] = next_obs
+            done[i] = bool(terminated)
+    for env in envs:
+        env.close()
+    out["terminated"] = done
+    return out
+
+
+def critic_vs_monte_carlo(
+    agent,
+    env_id: str,
+    seeds,
+    start_steps: int,
+    horizon: int,
+    torch_seed: int = 0,
+) -> dict:
+    """The critic's Q(s, a) against the Monte-Carlo soft return, at states the policy visits.
+
+    One stochastic rollout of ``start_steps + horizon`` steps per seed (:func:`policy_rollouts`);
+    the start points are its first ``start_steps`` states and actions (s_t, a_t), the states of
+    an ordinary episode when ``start_steps`` is the env's time limit. Every start point has at
+    least ``horizon`` further steps, summed by :func:`soft_returns` with the agent's current α
+    and γ and ``bootstrap = 0``; the left-out tail is at most
+    ``γ^horizon · max_t |r_t − α log π_t| / (1 − γ)`` (returned as ``tail_bound``, measured on
+    the rollouts' own rewards and log π). The critic's Q leaves out the current step's entropy,
+    as :func:`soft_returns` does, so the two are estimates of the same ``Q^π(s_t, a_t)``.
+
+    Returns float64 arrays ``q`` (n_critics, N, start_steps) (every critic), ``q_min``
+    (N, start_steps) (the minimum over critics, the value SAC's actor and target use) and
+    ``mc`` (N, start_steps), and the floats ``alpha``, ``gamma``, ``tail_bound``.
+    """
+    roll = policy_rollouts(agent, env_id, seeds, start_steps + horizon, torch_seed=torch_seed)
+    alpha, gamma = float(agent.alpha), float(agent.config.gamma)
+    returns = soft_returns(roll["rewards"], roll["log_probs"], alpha, gamma, roll["terminated"])
+    obs = roll["obs"][:, :start_steps]  # (N, S, obs_dim)
+    actions = roll["actions"][:, :start_steps]  # (N, S, act_dim)
+    param = agent.actor.head.weight
+    with torch.no_grad():
+        q = agent.critic(
+            torch.as_tensor(obs.reshape(-1, obs.shape[-1]), dtype=param.dtype),
+            torch.as_tensor(actions.reshape(-1, actions.shape[-1]), dtype=param.dtype),
+        )  # (n_critics, N·S)
+    q = q.double().numpy().reshape(-1, *obs.shape[:2])
+    per_step = np.abs(roll["rewards"] - alpha * roll["log_probs"]).max()
+    return {
+        "q": q,
+        "q_min": q.min(axis=0),
+        "mc": returns[:, :start_steps],
+        "alpha": alpha,
+        "gamma": gamma,
+        "tail_bound": float(gamma**horizon * per_step / (1 - gamma)) if gamma < 1 else np.inf,
+    }

@@ -126,3 +126,62 @@ def test_the_convention_on_a_two_step_example():
     np.testing.assert_allclose(batched, [[g0, g1], [g0_end, g1_end]])
     with pytest.raises(ValueError, match="same shape"):
         soft_returns(r, lp[:1], alpha, gamma, True)
+
+
+# ------------------------------------------------------------------ rollouts and the critic's bias
+def _pendulum_agent(n_critics=2, seed=0):
+    import torch
+
+    from minisac.sac import SAC, SACConfig
+
+    torch.manual_seed(seed)
+    return SAC(3, 1, SACConfig(hidden=(16, 16), n_critics=n_critics))
+
+
+def test_policy_rollouts_deterministic_matches_run_episodes():
+    import torch
+
+    from minisac.analysis import policy_rollouts
+    from minisac.train import run_episodes
+
+    agent = _pendulum_agent()
+    before = torch.get_rng_state()
+    roll = policy_rollouts(agent, "Pendulum-v1", [5, 6], 200, deterministic=True)
+    assert torch.equal(before, torch.get_rng_state())  # the global stream is left alone
+    assert roll["obs"].shape == (2, 200, 3) and roll["actions"].shape == (2, 200, 1)
+    assert roll["rewards"].shape == roll["log_probs"].shape == roll["alive"].shape == (2, 200)
+    assert roll["alive"].all() and not roll["terminated"].any()
+    reference = run_episodes(agent, "Pendulum-v1", 2, seed=5)["returns"]
+    np.testing.assert_allclose(roll["rewards"].sum(axis=1), reference, rtol=1e-6)
+
+
+def test_policy_rollouts_are_seeded_and_run_past_the_time_limit():
+    from minisac.analysis import policy_rollouts
+
+    agent = _pendulum_agent()
+    a = policy_rollouts(agent, "Pendulum-v1", [0, 1], 250, torch_seed=3)
+    b = policy_rollouts(agent, "Pendulum-v1", [0, 1], 250, torch_seed=3)
+    c = policy_rollouts(agent, "Pendulum-v1", [0, 1], 250, torch_seed=4)
+    np.testing.assert_array_equal(a["actions"], b["actions"])
+    assert not np.array_equal(a["actions"], c["actions"])
+    assert a["alive"].all()  # 250 > Pendulum's 200-step limit: not truncated
+    assert np.all(np.abs(a["actions"]) <= 1)
+    noisy = policy_rollouts(agent, "Pendulum-v1", [0], 50, deterministic=True, action_noise=0.5)
+    plain = policy_rollouts(agent, "Pendulum-v1", [0], 50, deterministic=True)
+    assert not np.allclose(noisy["rewards"], plain["rewards"])
+
+
+@pytest.mark.parametrize("n_critics", [1, 2])
+def test_critic_vs_monte_carlo_uses_soft_returns_and_the_minimum(n_critics):
+    from minisac.analysis import critic_vs_monte_carlo, policy_rollouts
+
+    agent = _pendulum_agent(n_critics)
+    out = critic_vs_monte_carlo(agent, "Pendulum-v1", [0, 1], start_steps=20, horizon=30)
+    assert out["q"].shape == (n_critics, 2, 20)
+    assert out["q_min"].shape == out["mc"].shape == (2, 20)
+    np.testing.assert_allclose(out["q_min"], out["q"].min(axis=0))
+    roll = policy_rollouts(agent, "Pendulum-v1", [0, 1], 50)
+    expected = soft_returns(roll["rewards"], roll["log_probs"], 1.0, 0.99, False)[:, :20]
+    np.testing.assert_allclose(out["mc"], expected)
+    assert out["alpha"] == 1.0 and out["gamma"] == 0.99
+    assert 0 < out["tail_bound"] < np.inf
