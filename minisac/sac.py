@@ -302,6 +302,11 @@ class SAC:
         }
         return copy.deepcopy(state)
 
+    def network_state_dict(self) -> dict:
+        """Networks and log α only: enough to act and to query the critic, not to train on."""
+        state = self.state_dict()
+        return {k: v for k, v in state.items() if not k.endswith("_optimizer")}
+
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
@@ -309,6 +314,8 @@ class SAC:
             self.critic_target.load_state_dict(state["critic_target"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
+        if "actor_optimizer" not in state:  # a snapshot: networks only (see network_state_dict)
+            return
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         if self.alpha_optimizer is not None:

@@ -8,8 +8,8 @@ A run folder holds::
     eval.csv         one row per evaluation (deterministic actions tanh(mean))
     checkpoint.pt    agent + optimisers + RNG states + counters (written at episode ends)
     buffer.pt        the replay buffer, only with ``save_buffer=True``
-    snapshots/       step_0010000.pt, ...: the agent every ``snapshot_every`` steps (analyses
-                     of how the critic and policy change over training; see ``load_agent``)
+    snapshots/       step_0010000.pt, ...: the agent's networks (no optimiser state) every
+                     ``snapshot_every`` steps, to analyse training after it; see ``load_agent``
 
 **Exact resume.** Checkpoints are written at episode boundaries (after the last transition of
 an episode is stored, before the next reset), so the environment's only state is its random
@@ -512,7 +512,7 @@ def train(
         path = snapshot_path(run_dir, step)
         path.parent.mkdir(exist_ok=True)
         snapshot = {"config": config.to_dict(), "obs_dim": obs_dim, "act_dim": act_dim}
-        _atomic_save({**snapshot, "step": step, "agent": agent.state_dict()}, path)
+        _atomic_save({**snapshot, "step": step, "agent": agent.network_state_dict()}, path)
 
     def run_eval() -> dict:
         result = run_episodes(

@@ -149,6 +149,8 @@ def test_command_file_records_the_command_and_each_resume(tmp_path):
 def test_snapshots_keep_the_agent_during_training(tmp_path):
     train(tiny(tmp_path / "run", steps=600, snapshot_every=200))
     assert snapshot_steps(tmp_path / "run") == [200, 400, 600]
+    snapshot = torch.load(tmp_path / "run/snapshots/step_0000200.pt", weights_only=False)
+    assert not [k for k in snapshot["agent"] if k.endswith("_optimizer")]  # networks only
     early, _ = load_agent(tmp_path / "run", step=200)
     final, _ = load_agent(tmp_path / "run", step=600)
     last, _ = load_agent(tmp_path / "run")
