@@ -552,22 +552,67 @@ for t in TARGETS:
     final_ent = stack(*target_runs(t), "entropy")[1][:, -1]
     target_summary[t] = (late, final_alpha, final_ent)
     print(f"{t:6.1f}  {mean_se(late)}   {final_alpha.mean():9.4f}   {final_ent.mean():9.2f}")
+# Adam moves log(alpha) by at most about alpha_lr per update, so after U updates from alpha = 1
+# the temperature cannot be much below exp(-alpha_lr * U).
+sweep, names = target_runs(min(TARGETS))
+config = load_agent(SWEEPS / sweep / names[0])[1]
+updates = int(read_csv(SWEEPS / sweep / names[0] / "progress.csv")["updates"][-1])
+ALPHA_FLOOR = math.exp(-config.sac.alpha_lr * updates)
+print(f"fastest possible fall: alpha_lr {config.sac.alpha_lr} x {updates} updates -> alpha >= "
+      f"about {ALPHA_FLOOR:.3f}; target {min(TARGETS)} ends at "
+      f"{target_summary[min(TARGETS)][1].mean():.3f}")
 """)
+
+    def target_facts() -> dict:
+        s = g("target_summary")
+        order = sorted(s)
+        return {
+            "follows": all(abs(s[t][2].mean() - t) < 0.5 for t in s),
+            "alpha_ordered": bool(np.all(np.diff([s[t][1].mean() for t in order]) > 0)),
+            "entropy_ordered": bool(np.all(np.diff([s[t][2].mean() for t in order]) > 0)),
+        }
 
     def target_text() -> str:
         s = g("target_summary")
+        facts = target_facts()
         ts = list(s)
         ranking = sorted(ts, key=lambda t: -s[t][0].mean())
         alphas = {t: s[t][1].mean() for t in ts}
         ents = {t: s[t][2].mean() for t in ts}
-        parts = [
-            "The temperature does what it is built for: the entropy follows each target, "
-            "and the lower the target, the lower the temperature that holds it there ("
-            + ", ".join(
-                f"target {fmt(t)}: α ≈ {fmt(alphas[t], 2)}, entropy {fmt(ents[t], 2)}" for t in ts
+        summary = ", ".join(
+            f"target {fmt(t)}: α ≈ {fmt(alphas[t], 2)}, entropy {fmt(ents[t], 2)}" for t in ts
+        )
+        if facts["follows"] and facts["alpha_ordered"]:
+            parts = [
+                "The temperature does what it is built for: the entropy ends within half a nat "
+                "of each target, and the lower the target, the lower the temperature that "
+                f"holds it there ({summary})."
+            ]
+        else:
+            parts = [
+                f"At the end of training: {summary}."
+                + (
+                    " The entropy ends within half a nat of every target."
+                    if facts["follows"]
+                    else " Not every run's entropy has reached its target within 8000 steps."
+                )
+                + (
+                    " The lower the target, the lower the final α."
+                    if facts["alpha_ordered"]
+                    else " The final α is not ordered like the targets."
+                )
+            ]
+        low = min(ts)
+        if s[low][1].mean() < 1.5 * g("ALPHA_FLOOR") and not facts["follows"]:
+            parts.append(
+                f"Why has the target {fmt(low)} not been reached? Its $\\log\\alpha$ falls along "
+                "an almost straight line (middle panel): Adam moves $\\log\\alpha$ by about "
+                "`alpha_lr` $= 3\\cdot10^{-4}$ per update at most, so the 7000 updates of a "
+                f"run can bring α from 1 down to about {g('ALPHA_FLOOR'):.2f} and no lower; this "
+                f"run ends at {fmt(s[low][1].mean(), 2)}. The temperature is **rate-limited**, "
+                "not at an equilibrium: a short run with a low target needs a larger "
+                "`alpha_lr` or a smaller `initial_alpha`."
             )
-            + ")."
-        ]
         parts.append(
             "By the late return the targets rank "
             + ", ".join(f"{fmt(t)} ({fmt(s[t][0].mean())})" for t in ranking)
@@ -576,20 +621,32 @@ for t in TARGETS:
         spread = max(s[t][0].mean() for t in ts) - min(s[t][0].mean() for t in ts)
         ses = [s[t][0].std(ddof=1) / np.sqrt(len(s[t][0])) for t in ts if len(s[t][0]) > 1]
         if ses and spread < 2 * max(ses):
+            n = min(len(s[t][0]) for t in ts)
             parts.append(
-                "The differences are within about two standard errors: with three seeds, this "
-                "sweep cannot tell the three targets apart on the return."
+                "The differences are within about two standard errors: with "
+                f"{n if n > 1 else 'one'} seed{'s' if n > 1 else ''} per target, this sweep "
+                "cannot tell the targets apart on the return."
             )
         return " ".join(parts)
 
     md(target_text())
-    code(r"""
+    code(
+        r"""
 order = sorted(target_summary)  # targets in increasing order
-alphas = [target_summary[t][1].mean() for t in order]
-entropies = [target_summary[t][2].mean() for t in order]
-assert all(np.diff(alphas) > 0) and all(np.diff(entropies) > 0)  # higher target: higher alpha
-print("higher target -> higher final alpha and entropy:", True)
-""")
+alpha_ordered = bool(np.all(np.diff([target_summary[t][1].mean() for t in order]) > 0))
+entropy_ordered = bool(np.all(np.diff([target_summary[t][2].mean() for t in order]) > 0))
+follows = all(abs(target_summary[t][2].mean() - t) < 0.5 for t in order)
+print("higher target -> higher final alpha:", alpha_ordered, "| higher final entropy:",
+      entropy_ordered, "| entropy within 0.5 nat of its target:", follows)
+"""
+        + f"assert (alpha_ordered, follows) == {(target_facts()['alpha_ordered'], target_facts()['follows'])}\n"
+        + (
+            "assert target_summary[min(TARGETS)][1].mean() < 1.5 * ALPHA_FLOOR  # rate-limited\n"
+            if g("target_summary")[min(g("target_summary"))][1].mean() < 1.5 * g("ALPHA_FLOOR")
+            and not target_facts()["follows"]
+            else ""
+        )
+    )
 else:
     not_yet("pendulum_target_entropy")
 
@@ -962,12 +1019,14 @@ for t in TAUS:
     steps, values = stack(*tau_runs(t), "mean_return", file="eval.csv")
     reached = [int(steps[row > SOLVED][0]) if (row > SOLVED).any() else None for row in values]
     worst_late = values[:, np.isin(steps, LATE)].min()
-    q_loss_max = stack(*tau_runs(t), "q_loss")[1]
+    q_loss = stack(*tau_runs(t), "q_loss")[1][:, -5:].mean(axis=1)  # last 5 episodes, per seed
+    q_mean = stack(*tau_runs(t), "q_mean")[1][:, -1]  # last episode, per seed
     tau_summary[t] = {"late": late_return(*tau_runs(t)), "reached": reached,
-                      "worst_late": worst_late, "q_loss_peak": np.nanmax(q_loss_max, axis=1)}
+                      "worst_late": worst_late, "q_loss": q_loss, "q_mean": q_mean}
     print(f"{t:<7} {mean_se(tau_summary[t]['late'])}   {str(reached):<32}  {worst_late:8.1f}")
-print("peak critic loss per seed:",
-      {t: np.round(s["q_loss_peak"], 1).tolist() for t, s in tau_summary.items()})
+print("tau      critic loss (last 5 episodes)   mean Q on the batches (last episode)")
+for t, s in tau_summary.items():
+    print(f"{t:<7} {s['q_loss'].mean():14.3g}   {s['q_mean'].mean():20.1f}")
 """)
 
     def tau_text() -> str:
@@ -979,9 +1038,11 @@ print("peak critic loss per seed:",
             return np.mean([x if x is not None else 9000 for x in r])
 
         late = {t: s[t]["late"].mean() for t in ts}
+        worst = ", ".join(f"τ = {t}: {fmt(s[t]['worst_late'])}" for t in ts)
         parts = [
             "Late return: "
             + ", ".join(f"τ = {t}: {fmt(late[t])}" for t in ts)
+            + f". Worst single evaluation at steps 6000–8000 (over all seeds): {worst}"
             + ". Mean first step above −400 (a seed that never got there counts as 9000): "
             + ", ".join(f"τ = {t}: {fmt(speed(t))}" for t in ts)
             + "."
@@ -991,28 +1052,58 @@ print("peak critic loss per seed:",
                 parts.append(
                     "The slow target ($\\tau = 0.0005$) is the slowest to learn, as expected: "
                     "the values it bootstraps from lag thousands of updates behind."
+                    + (
+                        " None of its seeds gets above −400 within 8000 steps: its mean Q "
+                        f"ends at {fmt(s[0.0005]['q_mean'].mean())}, barely away from the "
+                        "initial 0, and its critic loss is tiny because it is fitting an "
+                        "almost constant target — a low critic loss is not a sign of a good "
+                        "critic."
+                        if all(x is None for x in s[0.0005]["reached"])
+                        else ""
+                    )
                 )
             else:
                 parts.append(
-                    "Surprisingly, the slow target ($\\tau = 0.0005$) is not slower to reach "
-                    "−400 here."
+                    "Against expectation, the slow target ($\\tau = 0.0005$) is not slower to "
+                    "reach −400 here; with evaluations only every 1000 steps and three seeds, "
+                    "this speed measure is coarse."
                 )
         if 1.0 in s:
             if late[1.0] >= late[0.005] - 50:
                 parts.append(
                     "Without a target network ($\\tau = 1$) SAC still learns Pendulum, about "
-                    "as well as with one: on a task this small, with two clipped critics and "
-                    "one update per step, chasing its own output does not make the critic "
-                    "diverge. The target network is insurance for larger networks, larger "
-                    "learning rates and longer horizons rather than a necessity here — compare "
-                    "the peak critic losses printed above."
+                    "as well as with one: on a task this small, with two clipped critics and one "
+                    "update per step, a critic that chases its own output does not diverge. "
+                    "The instability a target network guards against does not show at this "
+                    "scale (compare the critic losses printed above); notebook 03 shows "
+                    "the mechanism on the oracle."
                 )
             else:
                 parts.append(
                     "Without a target network ($\\tau = 1$) the late return is clearly worse "
-                    "than with SAC's default: the critic chasing its own output is less "
-                    "stable."
+                    "than with SAC's default, and the run is unstable: the critic chases its "
+                    "own output, its loss stays about "
+                    f"{fmt(s[1.0]['q_loss'].mean() / s[0.005]['q_loss'].mean(), 2)} times "
+                    "the default's to the end"
+                    + (
+                        ", and no seed gets above −400."
+                        if all(x is None for x in s[1.0]["reached"])
+                        else "."
+                    )
                 )
+            parts.append(
+                f"The mean Q on the batches ends at {fmt(s[1.0]['q_mean'].mean())} without a "
+                f"target network, {fmt(s[0.005]['q_mean'].mean())} with τ = 0.005"
+                + (f" and {fmt(s[0.0005]['q_mean'].mean())} with τ = 0.0005" if 0.0005 in s else "")
+                + ": the faster the target, the sooner the critic's values move from their "
+                "start at 0 towards the very negative soft values of this task (section 3 "
+                "measures how far the default's critic lags behind them): a fast target buys "
+                "speed with instability, a slow one stability with lag."
+                if s[1.0]["q_mean"].mean()
+                < s[0.005]["q_mean"].mean()
+                < (s[0.0005]["q_mean"].mean() if 0.0005 in s else np.inf)
+                else ""
+            )
         return " ".join(parts)
 
     md(tau_text())
@@ -1028,11 +1119,29 @@ print("peak critic loss per seed:",
                 "for t, s in tau_summary.items()}"
             )
             lines.append(f"assert speed[0.0005] {op} speed[0.005]")
+        if 0.0005 in s and all(x is None for x in s[0.0005]["reached"]):
+            lines.append("assert all(x is None for x in tau_summary[0.0005]['reached'])")
         if 1.0 in s:
             op = ">=" if s[1.0]["late"].mean() >= s[0.005]["late"].mean() - 50 else "<"
             lines.append(
                 f"assert tau_summary[1.0]['late'].mean() {op} tau_summary[0.005]['late'].mean() - 50"
             )
+            if s[1.0]["late"].mean() < s[0.005]["late"].mean() - 50:
+                ratio = s[1.0]["q_loss"].mean() / s[0.005]["q_loss"].mean()
+                lines.append(
+                    "ratio = tau_summary[1.0]['q_loss'].mean() / tau_summary[0.005]['q_loss'].mean()"
+                )
+                lines.append(
+                    f"assert round(ratio, 1) == {round(ratio, 1)}  # the ratio in the text"
+                )
+                if all(x is None for x in s[1.0]["reached"]):
+                    lines.append("assert all(x is None for x in tau_summary[1.0]['reached'])")
+            q = {t: s[t]["q_mean"].mean() for t in s}
+            if q[1.0] < q[0.005] < q.get(0.0005, np.inf):
+                lines.append(
+                    "q = {t: s['q_mean'].mean() for t, s in tau_summary.items()}\n"
+                    "assert q[1.0] < q[0.005] < q.get(0.0005, np.inf)  # faster target, lower Q"
+                )
         lines.append("print('target-network claims checked')")
         return "\n".join(lines)
 
@@ -1101,6 +1210,8 @@ for j, step in enumerate(SNAP_STEPS):
                                      for k in bias))
 print("(mean ± s.e. over seeds)")
 print("seeds:", {k: len(v) for k, v in bias.items()})
+print("per seed, mean bias over snapshots 6000-8000:",
+      {k: np.round(v[:, -3:].mean(axis=1), 1).tolist() for k, v in bias.items()})
 """)
     code(
         r"""
@@ -1150,7 +1261,8 @@ plt.show()
                 "The first thing the measurement shows is not the one the folklore predicts: "
                 "early in training **both** kinds of critic overestimate, by hundreds "
                 f"(snapshots up to 3000: twin {fmt(twin[:, early].mean())}, single "
-                f"{fmt(single[:, early].mean())}). That is not maximisation bias. Pendulum's "
+                f"{fmt(single[:, early].mean())}). That cannot be the maximisation bias that the "
+                "minimum removes, since twin and single show it alike. Pendulum's "
                 "true soft values are large and negative (hundreds to over a thousand), the "
                 "critics start near 0, and the regression towards a bootstrapped target closes "
                 "that gap only gradually (the target inherits the optimism, about "
