@@ -280,6 +280,22 @@ def _write_video(path: str, frames: list, fps: int) -> None:
         ) from err
 
 
+def find_results_dir(start: str | Path | None = None) -> Path:
+    """The course's ``results/`` folder: the nearest one in ``start`` (default: cwd) or above.
+
+    Notebooks run in ``notebooks/``, so this finds ``results/`` beside it, in a clone of the
+    course or in any copy of it.
+    """
+    start = Path.cwd() if start is None else Path(start)
+    for folder in [start, *start.resolve().parents]:
+        if (folder / "results").is_dir():
+            return folder / "results"
+    raise FileNotFoundError(
+        f"no results/ folder in {start} or above it: open the notebook from the course's "
+        f"notebooks/ folder (the shipped runs live in results/ beside it)."
+    )
+
+
 def snapshot_path(run_dir: str | Path, step: int) -> Path:
     """Where the snapshot of ``run_dir`` at ``step`` lives (``snapshot_every`` runs only)."""
     return Path(run_dir) / "snapshots" / f"step_{step:07d}.pt"

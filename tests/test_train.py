@@ -9,7 +9,15 @@ import torch
 
 import minisac.sac
 from minisac.sac import SACConfig
-from minisac.train import TrainConfig, evaluate, load_agent, read_csv, snapshot_steps, train
+from minisac.train import (
+    TrainConfig,
+    evaluate,
+    find_results_dir,
+    load_agent,
+    read_csv,
+    snapshot_steps,
+    train,
+)
 
 torch.set_num_threads(1)
 
@@ -166,3 +174,11 @@ def test_snapshots_keep_the_agent_during_training(tmp_path):
         ValueError, match=r"no snapshot at step 300; it has snapshots at steps \[200"
     ):
         load_agent(tmp_path / "run", step=300)
+
+
+def test_find_results_dir_looks_in_the_folder_and_above(tmp_path):
+    (tmp_path / "course/notebooks").mkdir(parents=True)
+    (tmp_path / "course/results").mkdir()
+    assert find_results_dir(tmp_path / "course/notebooks") == tmp_path / "course/results"
+    with pytest.raises(FileNotFoundError, match="open the notebook from the course's notebooks/"):
+        find_results_dir(tmp_path / "elsewhere")

@@ -110,7 +110,7 @@ from minisac.losses import (
 from minisac.nets import frozen
 from minisac.quiz import Question, Quiz
 from minisac.sac import SAC, SACConfig
-from minisac.train import TrainConfig, load_agent, read_csv, train
+from minisac.train import TrainConfig, find_results_dir, load_agent, read_csv, train
 
 with contextlib.redirect_stderr(io.StringIO()):  # silence an unrelated Adroit-hand notice
     register_robotics()
@@ -118,10 +118,7 @@ torch.set_num_threads(1)
 plt.rcParams["figure.dpi"] = 80
 ENV_ID = "PointMaze_UMaze-v3"
 
-ROOT = Path.cwd()
-while not (ROOT / "pyproject.toml").exists():  # the notebook runs from notebooks/
-    ROOT = ROOT.parent
-RESULTS = ROOT / "results"
+RESULTS = find_results_dir()  # results/ beside notebooks/
 """)
 
 # --------------------------------------------------------------------------------- the env

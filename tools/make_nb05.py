@@ -172,16 +172,21 @@ from minisac.envs import make_env
 from minisac.plots import smooth
 from minisac.quiz import Question, Quiz
 from minisac.sac import SAC, SACConfig
-from minisac.train import TrainConfig, evaluate, load_agent, read_csv, run_episodes, train
+from minisac.train import (
+    TrainConfig,
+    evaluate,
+    find_results_dir,
+    load_agent,
+    read_csv,
+    run_episodes,
+    train,
+)
 
 torch.set_num_threads(1)
 plt.rcParams["figure.dpi"] = 80
 ENV_ID = "HumanoidStandup-v5"
 
-ROOT = Path.cwd()
-while not (ROOT / "pyproject.toml").exists():  # the notebook runs from notebooks/
-    ROOT = ROOT.parent
-RESULTS = ROOT / "results"
+RESULTS = find_results_dir()  # results/ beside notebooks/
 
 
 def sig(x, digits=3):

@@ -158,17 +158,14 @@ from minisac.analysis import critic_vs_monte_carlo, policy_rollouts
 from minisac.plots import plot_bands
 from minisac.quiz import Question, Quiz
 from minisac.sweep import load_sweep
-from minisac.train import load_agent, read_csv, snapshot_steps
+from minisac.train import find_results_dir, load_agent, read_csv, snapshot_steps
 
 torch.set_num_threads(1)
 plt.rcParams["figure.dpi"] = 80
 ENV_ID = "Pendulum-v1"
 ENV_NOTE = "Pendulum-v1"  # every figure of this notebook is from this environment
 
-ROOT = Path.cwd()
-while not (ROOT / "pyproject.toml").exists():  # the notebook runs from notebooks/
-    ROOT = ROOT.parent
-SWEEPS = ROOT / "results" / "sweeps"
+SWEEPS = find_results_dir() / "sweeps"  # results/ beside notebooks/
 
 # The runs this notebook reads: those that had finished when tools/make_nb06.py wrote it
 # (and how many lines each sweep's COMMAND.txt had then).
@@ -257,7 +254,7 @@ def mean_se(values):
 
 code(r"""
 for sweep in FINISHED:
-    spec = tomllib.loads((ROOT / "sweeps" / f"{sweep}.toml").read_text())
+    spec = tomllib.loads((SWEEPS / sweep / "spec.toml").read_text())  # the sweep's copy
     planned = len(spec["seeds"]) * math.prod(len(v) for v in spec["grid"].values())
     print(f"spec {spec['name']!r}: {spec['env']}, {spec['steps']} steps, grid {spec['grid']}, "
           f"seeds {spec['seeds']}")
