@@ -310,7 +310,7 @@ for _ in range(20):
             + 1.0)
     largest_gap = max(largest_gap, abs(mine - reward))
 assert largest_gap < 1e-9
-print("reward recomputed from the formula for 20 steps; largest difference:", largest_gap < 1e-9)
+print("reward recomputed from the formula for 20 steps; equal to the env's to 1e-9:", largest_gap < 1e-9)
 print("last step: z =", round(float(data.qpos[2]), 3), "m | uph_cost", sig(info["reward_linup"]),
       "| ctrl", sig(info["reward_quadctrl"]), "| impact", sig(info["reward_impact"]))
 """)
