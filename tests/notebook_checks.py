@@ -34,6 +34,21 @@ def run_notebook_checks(path: Path) -> dict[str, Exception | None]:
     return outcomes
 
 
+def assert_solution_passes_and_stub_fails(solution: Path, exercise_ids: set[str] | None = None):
+    """Every check in ``solution`` passes, and in its generated stub (exercises/, same name) each
+    one says "not implemented yet". ``exercise_ids``, if given, must be exactly the checks found."""
+    passed = run_notebook_checks(solution)
+    assert passed, f"{solution} has no check cells"
+    if exercise_ids is not None:
+        assert set(passed) == exercise_ids
+    assert all(v is None for v in passed.values()), passed
+    failed = run_notebook_checks(solution.parent.parent / "exercises" / solution.name)
+    assert set(failed) == set(passed)
+    for check_id, err in failed.items():
+        assert isinstance(err, NotImplementedYet), (check_id, err)
+        assert "not implemented yet" in str(err)
+
+
 def check_contract_tests(references: list, seeds: list[int]) -> tuple:
     """The three tests every exercise check must pass, for a stage's (check, reference) pairs.
 

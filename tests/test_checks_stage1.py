@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 import torch.nn.functional as F
-from notebook_checks import run_notebook_checks
+from notebook_checks import assert_solution_passes_and_stub_fails
 
 from minisac import distributions as D
 from minisac.check import CheckFailed, NotImplementedYet
@@ -376,7 +376,6 @@ NOTEBOOK = "01_gaussian_policies_exercises.ipynb"
 
 
 def test_stage1_solution_passes_and_stub_fails():
-    passed = run_notebook_checks(ROOT / "solutions" / NOTEBOOK)
     expected_ids = {
         "gaussian_log_prob",
         "reparameterised_sample",
@@ -384,9 +383,4 @@ def test_stage1_solution_passes_and_stub_fails():
         "squashed_log_prob",
         "entropy_estimate",
     }
-    assert set(passed) == expected_ids
-    assert all(v is None for v in passed.values()), passed
-    failed = run_notebook_checks(ROOT / "exercises" / NOTEBOOK)
-    assert set(failed) == expected_ids
-    for check_id, err in failed.items():
-        assert isinstance(err, NotImplementedYet), (check_id, err)
+    assert_solution_passes_and_stub_fails(ROOT / "solutions" / NOTEBOOK, expected_ids)

@@ -8,11 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from notebook_checks import check_contract_tests, run_notebook_checks
+from notebook_checks import (
+    assert_solution_passes_and_stub_fails,
+    check_contract_tests,
+)
 
 from minisac import analysis, her, losses
 from minisac.buffer import Batch, GoalLayout, ReplayBuffer
-from minisac.check import CheckFailed, NotImplementedYet
+from minisac.check import CheckFailed
 from minisac.check import stage3 as checks
 from minisac.nets import frozen
 from minisac.sac import SAC, SACConfig
@@ -376,11 +379,4 @@ EXERCISES = {"sac_update", "relabel_future", "soft_returns"}
 
 
 def test_solution_notebook_passes_every_check_and_stub_fails_each():
-    passed = run_notebook_checks(SOLUTION)
-    assert set(passed) == EXERCISES
-    assert all(v is None for v in passed.values()), passed
-    failed = run_notebook_checks(ROOT / "exercises" / SOLUTION.name)
-    assert set(failed) == EXERCISES
-    for check_id, err in failed.items():
-        assert isinstance(err, NotImplementedYet), (check_id, err)
-        assert "not implemented yet" in str(err)
+    assert_solution_passes_and_stub_fails(SOLUTION, EXERCISES)

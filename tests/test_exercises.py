@@ -5,9 +5,8 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from notebook_checks import run_notebook_checks
+from notebook_checks import assert_solution_passes_and_stub_fails
 
-from minisac.check import NotImplementedYet
 from minisac.exercises import BEGIN, END, MarkerError, build_all, build_notebook, strip_solution
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,11 +83,4 @@ def test_bad_markers_are_refused_with_file_and_line(source, message, tmp_path):
 
 
 def test_foundation_checks_pass_on_solution_and_fail_on_stub():
-    solution = ROOT / "solutions" / "00_soft_backups.ipynb"
-    passed = run_notebook_checks(solution)
-    assert passed and all(v is None for v in passed.values()), passed
-    failed = run_notebook_checks(ROOT / "exercises" / solution.name)
-    assert set(failed) == set(passed)
-    for check_id, err in failed.items():
-        assert isinstance(err, NotImplementedYet), (check_id, err)
-        assert "not implemented yet" in str(err)
+    assert_solution_passes_and_stub_fails(ROOT / "solutions" / "00_soft_backups.ipynb")
