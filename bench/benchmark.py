@@ -12,11 +12,13 @@ random steps (learning_starts), ``--steps`` environment steps with updates are t
 
 Timing uses the process's CPU time (``time.process_time``), so "steps/s" means steps per
 second of one busy core: on a machine shared with other jobs, wall-clock rates swing with the
-load, CPU time much less. With one torch thread the two agree on an idle machine.
+load, CPU time much less. With one torch thread the two agree on an idle machine. With
+``--threads 2`` (both libraries get two torch threads, i.e. both cores) CPU time would count
+each thread, so the timing is wall-clock instead: run it on an otherwise idle machine.
 
 The update rate is also compared with the machine's dense-matmul ceiling: the FLOPs of one
 update (all matrix multiplies of the forward and backward passes, counted below) divided by the
-time of one update, relative to the GFLOP/s of a large float32 matmul on one thread, measured
+time of one update, relative to the GFLOP/s of a large float32 matmul with the same threads, measured
 in the same run.
 """
 
@@ -33,12 +35,18 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import torch
 
+CLOCK = time.process_time  # time.perf_counter with --threads > 1 (see the docstring)
 ENVS = ["Pendulum-v1", "PointMaze_UMaze-v3", "HumanoidStandup-v5"]
 GOAL_ENVS = {"PointMaze_UMaze-v3"}
 
 
 def minisac_steps_per_s(
-    env_id: str, warmup: int, steps: int, seed: int = 0, precision: str = "float32"
+    env_id: str,
+    warmup: int,
+    steps: int,
+    seed: int = 0,
+    precision: str = "float32",
+    threads: int = 1,
 ) -> float:
     """Run the real trainer (minisac.train.train) and time the steps after the warm-up."""
     from minisac.sac import SACConfig
@@ -55,6 +63,7 @@ def minisac_steps_per_s(
         eval_episodes=1,
         checkpoint_every=10**9,
         progress_bar=False,
+        torch_threads=threads,
         sac=SACConfig(learning_starts=warmup, precision=precision),
     )
     marks = []
@@ -64,7 +73,7 @@ def minisac_steps_per_s(
     original = mt.SAC.update
 
     def timed_update(self, batch, return_floats=True):  # record the wall time of each update
-        marks.append(time.process_time())
+        marks.append(CLOCK())
         return original(self, batch, return_floats)
 
     mt.SAC.update = timed_update
@@ -92,7 +101,7 @@ def sb3_steps_per_s(env_id: str, warmup: int, steps: int, seed: int = 0) -> floa
 
         def _on_step(self) -> bool:
             if self.num_timesteps > warmup:
-                self.marks.append(time.process_time())
+                self.marks.append(CLOCK())
             return True
 
     env = gym.make(env_id)
@@ -153,10 +162,10 @@ def matmul_ceiling_gflops(n: int = 256, k: int = 1024, repeats: int = 200) -> fl
     a, b = torch.randn(n, k), torch.randn(k, n)
     for _ in range(10):
         a @ b
-    t = time.process_time()
+    t = CLOCK()
     for _ in range(repeats):
         a @ b
-    return 2 * n * k * n * repeats / (time.process_time() - t) / 1e9
+    return 2 * n * k * n * repeats / (CLOCK() - t) / 1e9
 
 
 def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
@@ -182,10 +191,10 @@ def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
     batch = buffer.sample(256, rng)
     for _ in range(10):
         agent.update(batch, return_floats=False)
-    t = time.process_time()
+    t = CLOCK()
     for _ in range(repeats):
         agent.update(batch, return_floats=False)
-    return repeats / (time.process_time() - t), obs_dim, act_dim
+    return repeats / (CLOCK() - t), obs_dim, act_dim
 
 
 def main() -> None:
@@ -196,22 +205,31 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="alternating runs per library")
     parser.add_argument("--bf16", action="store_true", help="also time --precision bfloat16")
     parser.add_argument("--json", default=None, help="also write the results here")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads for both (>1: wall-clock timing)"
+    )
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    global CLOCK
+    CLOCK = time.process_time if args.threads == 1 else time.perf_counter
+    torch.set_num_threads(args.threads)
 
     ceiling = matmul_ceiling_gflops()
     print(f"os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()}")
-    print(f"dense float32 matmul ceiling (1 thread): {ceiling:.1f} GFLOP/s")
+    print(f"dense float32 matmul ceiling ({args.threads} thread(s)): {ceiling:.1f} GFLOP/s")
     rows = []
     for env_id in args.envs:
         # Alternate the two libraries so that load from other processes hits both alike.
         ours_runs, bf16_runs, theirs_runs = [], [], []
         for rep in range(args.repeats):
-            ours_runs.append(minisac_steps_per_s(env_id, args.warmup, args.steps, seed=rep))
+            ours_runs.append(
+                minisac_steps_per_s(env_id, args.warmup, args.steps, rep, threads=args.threads)
+            )
             theirs_runs.append(sb3_steps_per_s(env_id, args.warmup, args.steps, seed=rep))
             if args.bf16:
                 bf16_runs.append(
-                    minisac_steps_per_s(env_id, args.warmup, args.steps, rep, "bfloat16")
+                    minisac_steps_per_s(
+                        env_id, args.warmup, args.steps, rep, "bfloat16", args.threads
+                    )
                 )
         ours, theirs = float(np.median(ours_runs)), float(np.median(theirs_runs))
         rate, obs_dim, act_dim = update_rate(env_id)
@@ -247,7 +265,8 @@ def main() -> None:
         )
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"matmul_ceiling_gflops": ceiling, "rows": rows}, f, indent=2)
+            record = {"threads": args.threads, "clock": CLOCK.__name__}
+            json.dump({**record, "matmul_ceiling_gflops": ceiling, "rows": rows}, f, indent=2)
 
 
 if __name__ == "__main__":

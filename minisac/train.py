@@ -395,8 +395,13 @@ def _config_record(config: TrainConfig, command: list[str] | None) -> dict:
     }
 
 
-def _write_command_file(path: Path, record: dict, resumed_at: int | None) -> None:
-    """COMMAND.txt: how the run was made, for a person reading results/ (config.json has all)."""
+def _write_command_file(
+    path: Path, record: dict, resumed_at: int | None, buffer_restored: bool = False
+) -> None:
+    """COMMAND.txt: how the run was made, for a person reading results/ (config.json has all).
+
+    A resume appends one line that also says whether the replay buffer came back with it.
+    """
     lines = [
         shlex.join(str(part) for part in record["command"]),
         f"seed: {record['seed']}",
@@ -407,7 +412,8 @@ def _write_command_file(path: Path, record: dict, resumed_at: int | None) -> Non
         path.write_text("\n".join(lines) + "\n")
     else:
         with path.open("a") as f:
-            f.write(f"resumed at step {resumed_at}: " + "; ".join(lines) + "\n")
+            buffer = "buffer: restored" if buffer_restored else "buffer: empty (none saved)"
+            f.write(f"resumed at step {resumed_at}: " + "; ".join([*lines, buffer]) + "\n")
 
 
 def train(
@@ -462,6 +468,7 @@ def train(
     rng = np.random.default_rng(config.seed)  # warm-up actions and minibatch sampling
 
     step, episode, elapsed, updates = 0, 0, 0.0, 0
+    buffer_restored = False
     if resume:
         ckpt = torch.load(ckpt_path, map_location=cfg.device, weights_only=False)
         if ckpt["config"]["env_id"] != config.env_id or ckpt["config"]["seed"] != config.seed:
@@ -478,6 +485,7 @@ def train(
         buffer_path = run_dir / "buffer.pt"
         if ckpt.get("buffer_saved") and buffer_path.exists():
             buffer.load_state_dict(torch.load(buffer_path, weights_only=False))
+            buffer_restored = True
         else:
             warnings.warn(
                 f"{run_dir} has no saved replay buffer (train with --save-buffer to keep it): "
@@ -495,7 +503,7 @@ def train(
     record = _config_record(config, command)
     with (run_dir / "config.json").open("w") as f:
         json.dump(record, f, indent=2, default=str)
-    _write_command_file(run_dir / "COMMAND.txt", record, resumed_at=step if resume else None)
+    _write_command_file(run_dir / "COMMAND.txt", record, step if resume else None, buffer_restored)
 
     progress = CsvLog(run_dir / "progress.csv", PROGRESS_FIELDS)
     evals = CsvLog(run_dir / "eval.csv", EVAL_FIELDS)

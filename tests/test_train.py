@@ -56,6 +56,10 @@ def test_interrupt_and_resume_equals_straight_run(tmp_path, env_id, steps, stop,
     assert second["status"] == "finished" and second["step"] == steps
     for name in ("progress.csv", "eval.csv"):
         assert rows(tmp_path / "straight" / name) == rows(tmp_path / "resumed" / name)
+    resume_line = (tmp_path / "resumed/COMMAND.txt").read_text().splitlines()[-1]
+    assert resume_line.startswith(f"resumed at step {stop}") and resume_line.endswith(
+        "; buffer: restored"
+    )
     a, _ = load_agent(tmp_path / "straight")
     b, _ = load_agent(tmp_path / "resumed")
     for p, q in zip(a.critic.parameters(), b.critic.parameters(), strict=True):
@@ -152,6 +156,7 @@ def test_command_file_records_the_command_and_each_resume(tmp_path):
         train(config, resume=True, command=command)
     lines = (tmp_path / "run/COMMAND.txt").read_text().splitlines()
     assert len(lines) == 5 and lines[4].startswith("resumed at step 200: python -m minisac")
+    assert lines[4].endswith("; buffer: empty (none saved)")
 
 
 def test_snapshots_keep_the_agent_during_training(tmp_path):
