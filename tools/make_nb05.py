@@ -83,9 +83,12 @@ with tempfile.TemporaryDirectory() as tmp:  # a copy: the trainer may replace th
     FIRST_MEAN = float(evals[0]["mean_return"])
     FIRST_STEP = int(evals[0]["step"])
     alphas = [
-        float(r["alpha"]) for r in read_rows(RUN / "progress.csv", SHIPPED_STEP) if r["alpha"]
+        (float(r["alpha"]), int(r["step"]))
+        for r in read_rows(RUN / "progress.csv", SHIPPED_STEP)
+        if r["alpha"] and int(r["step"]) > LEARNING_STARTS
     ]
-    ALPHA_FINAL = alphas[-1]
+    ALPHA_FINAL = alphas[-1][0]
+    ALPHA_MIN, ALPHA_MIN_STEP = min(alphas)
     EVAL_MATCHES_CHECKPOINT = FINAL_STEP == SHIPPED_STEP
 
     # The threshold of the live check. Of N returns with mean m and (population) standard
@@ -111,6 +114,13 @@ with tempfile.TemporaryDirectory() as tmp:  # a copy: the trainer may replace th
                 "than the last evaluation, so the evaluation's spread does not bound it)"
             )
 ABOVE_RANDOM = THRESHOLD >= 1.5 * RANDOM_REFERENCE
+# How the machine was used while the shipped run trained (a fact of its history, not in its files)
+SPEED_CONTEXT = (
+    "up to step 140 000 it was shared with other training runs and the run used one torch "
+    "thread; the resumed run from 140 000 had it mostly to itself (a few short test jobs ran "
+    "beside it) and two torch threads "
+    "(`--threads 2`)."
+)
 FINISHED = SHIPPED_STEP >= TARGET_STEPS
 
 cells = []
@@ -452,6 +462,50 @@ print(f"\nsteps reached: {SHIPPED_STEP:,} of {TARGET_STEPS:,} ({SHIPPED_STEP / T
 """
 )
 
+# ------------------------------------------------------------------ interruptions (COMMAND.txt)
+RESUMES = []  # (step, buffer restored?) for each "resumed at step N: ..." line
+for line in (
+    (RUN / "COMMAND.txt").read_text().splitlines() if (RUN / "COMMAND.txt").exists() else []
+):
+    if line.startswith("resumed at step ") and int(line.split()[3].rstrip(":")) <= SHIPPED_STEP:
+        # Lines written before the trainer recorded the buffer (no "buffer:" field) come from
+        # resumes without buffer.pt: the trainer's warning is kept in resume_at_<step>.log.
+        RESUMES.append((int(line.split()[3].rstrip(":")), line.endswith("buffer: restored")))
+
+
+def resume_jump(step: int) -> str:
+    """What changed across a resume at ``step``: α and mean Q, last episode before vs first after."""
+    rows = read_rows(RUN / "progress.csv", SHIPPED_STEP)
+    before = [r for r in rows if int(r["step"]) <= step][-1]
+    after = [r for r in rows if int(r["step"]) > step][0]
+    return (
+        f"In the episode before it α was {float(before['alpha']):.2f} and the mean Q on the "
+        f"batches {float(before['q_mean']):.0f}; in the first episode after, "
+        f"{float(after['alpha']):.2f} and {float(after['q_mean']):.0f}."
+    )
+
+
+if RESUMES:
+    resume_items = "\n".join(
+        f"* at step {n(step)}: "
+        + (
+            "the replay buffer was restored from `buffer.pt`, so nothing was lost."
+            if restored
+            else "without its replay buffer (not saved, see `resume_at_"
+            f"{step}.log` beside the run), so the agent went on with the weights, optimiser and "
+            "random-number states of the checkpoint but an **empty buffer**: for the first "
+            "transitions after the resume every minibatch is drawn from a few episodes of the "
+            "current policy only. The run is therefore not the one an uninterrupted run would "
+            "have been. " + resume_jump(step)
+        )
+        for step, restored in RESUMES
+    )
+    md(
+        "**Interruptions.** The run was stopped and resumed with `--resume` "
+        f"({'once' if len(RESUMES) == 1 else f'{len(RESUMES)} times'}; one line each in "
+        "`COMMAND.txt`):\n\n" + resume_items
+    )
+
 md(r"""
 ### Returns: stochastic training episodes vs deterministic evaluations
 
@@ -555,11 +609,17 @@ print("alpha: first", sig(progress["alpha"][learning][0]), "| final", sig(progre
 print("entropy, last 10 episodes:", sig(progress["entropy"][last].mean()), "nats (target -17)")
 """)
 
-alpha_text = (
-    f"By step {n(SHIPPED_STEP)} α has fallen from 1 to {ALPHA_FINAL:.2g}."
-    if ALPHA_FINAL < 0.5
-    else f"By step {n(SHIPPED_STEP)} α has barely begun to fall (to {ALPHA_FINAL:.2g})."
-)
+if ALPHA_FINAL > 1.5 * ALPHA_MIN:
+    alpha_text = (
+        f"α fell from 1 to {ALPHA_MIN:.2g} by step {n(ALPHA_MIN_STEP)} and has since climbed "
+        f"back, to {ALPHA_FINAL:.2g} at step {n(SHIPPED_STEP)}, while the entropy stayed at its "
+        "target: α is whatever it takes to hold the entropy there, and as the Q-values grow, so "
+        "does the actor's pull towards a narrower policy that α has to balance."
+    )
+elif ALPHA_FINAL < 0.5:
+    alpha_text = f"By step {n(SHIPPED_STEP)} α has fallen from 1 to {ALPHA_FINAL:.2g}."
+else:
+    alpha_text = f"By step {n(SHIPPED_STEP)} α has barely begun to fall (to {ALPHA_FINAL:.2g})."
 md(
     rf"""
 {alpha_text} With rewards of tens to
@@ -789,23 +849,34 @@ md(r"""
 Published SAC results on this task are for $10^6$ steps, several seeds. Three things decide
 whether that is feasible: time, compute and memory.
 
-**Time.** The progress file records wall-clock time (`time_s`), so the shipped run's speed
-after the warm-up (updates, environment steps and evaluations together) can be read off:
+**Time.** The progress file records wall-clock time (`time_s`; a resumed run carries it on),
+so the shipped run's speed after the warm-up (updates, environment steps and evaluations
+together) can be read off, for each stretch between resumes:
 """)
 
-code(r"""
+code(
+    f"RESUME_STEPS = {[step for step, _ in RESUMES]}  # from COMMAND.txt's 'resumed at' lines\n"
+    + r"""
 after = progress["step"] > run_config["sac"]["learning_starts"]
-steps_per_s = np.diff(progress["step"][after][[0, -1]])[0] / np.diff(progress["time_s"][after][[0, -1]])[0]
-print(f"shipped run: {sig(steps_per_s, 2)} steps/s after the warm-up")
-for steps in (TARGET_STEPS, 1_000_000):
-    print(f"  {steps:>9,} steps at that speed: about {sig(steps / steps_per_s / 3600, 2)} h")
-""")
+bounds = [int(progress["step"][after][0]), *RESUME_STEPS, SHIPPED_STEP]
+for start, end in zip(bounds[:-1], bounds[1:]):
+    inside = (progress["step"] >= start) & (progress["step"] <= end)
+    steps, seconds = progress["step"][inside], progress["time_s"][inside]
+    speed = (steps[-1] - steps[0]) / (seconds[-1] - seconds[0])
+    print(f"steps {start:>7,} to {end:>7,}: {sig(speed, 2)} steps/s | "
+          f"{TARGET_STEPS:,} steps: {sig(TARGET_STEPS / speed / 3600, 2)} h | "
+          f"1,000,000 steps: {sig(1e6 / speed / 3600, 2)} h")
+"""
+)
 
-md(r"""
-Those hours are for the machine the run was trained on: 2 cores shared with other training
-runs, one torch thread per run. Nearly all of the time goes into the update (actor, twin critic
-and target, forward and backward on a batch of 256, once per environment step); a MuJoCo step
-of this humanoid costs well under a millisecond on one core.
+md(
+    r"""
+Those hours are for the machine the run was trained on, 2 cores, and they depend on what else
+it was doing: """
+    + SPEED_CONTEXT
+    + r""" Nearly all of the time goes into the update (actor, twin critic and target, forward
+and backward on a batch of 256, once per environment step); a MuJoCo step of this humanoid
+costs well under a millisecond on one core.
 
 **A GPU.** `python -m minisac train ... --device cuda` puts the networks, the batches and the
 optimisers on the GPU; the environment stays on the CPU, and the replay buffer stays in host
@@ -816,7 +887,8 @@ environment step (`--updates-per-step`, larger batches) or several seeds at once
 better than one small update at a time.
 
 **Memory.** The replay buffer is preallocated for `min(buffer_size, steps)` transitions:
-""")
+"""
+)
 
 code(r"""
 tiny = ReplayBuffer(2, obs_dim=348, act_dim=17)

@@ -198,6 +198,13 @@ def runs(sweep, **where):
     return [r for r in FINISHED[sweep] if all(parse_name(r)[k] == v for k, v in where.items())]
 
 
+def setting_runs(sweep, key, value, baseline):
+    # (sweep, run names) for one setting of `key`; the baseline value is pendulum_alpha's alpha=auto runs
+    if value == baseline:
+        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
+    return sweep, runs(sweep, **{key: value})
+
+
 def eval_rows(sweep, names, **extra):
     # One row per run and evaluation, like load_sweep's (and sweep.csv's), for the pinned runs.
     rows = []
@@ -495,19 +502,17 @@ deterministic), everything else as the baseline.
 """)
 
 if HAVE["pendulum_target_entropy"]:
-    code(
-        r"""
+    code(r"""
 TARGETS = [t for t in (0.0, -1.0, -3.0)
            if t == -1.0 or runs("pendulum_target_entropy", target_entropy=t)]
 
 
 def target_runs(t):
-    # (sweep, run names) for target entropy t; -1 is the baseline of pendulum_alpha
-    if t == -1.0:
-        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
-    return "pendulum_target_entropy", runs("pendulum_target_entropy", target_entropy=t)
-
-
+    # -1 = -dim(A) is the baseline: pendulum_alpha's automatic-alpha runs
+    return setting_runs("pendulum_target_entropy", "target_entropy", t, baseline=-1.0)
+""")
+    code(
+        r"""
 target_rows = [r for t in TARGETS for r in eval_rows(*target_runs(t), target_entropy=t)]
 fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
 plot_bands(target_rows, group="target_entropy", ax=ax[0])
@@ -530,17 +535,6 @@ plt.show()
         run=False,
     )
     code(r"""
-TARGETS = [t for t in (0.0, -1.0, -3.0)
-           if t == -1.0 or runs("pendulum_target_entropy", target_entropy=t)]
-
-
-def target_runs(t):
-    # (sweep, run names) for target entropy t; -1 is the baseline of pendulum_alpha
-    if t == -1.0:
-        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
-    return "pendulum_target_entropy", runs("pendulum_target_entropy", target_entropy=t)
-
-
 target_summary = {}
 print("target   late return                  final alpha   final entropy")
 for t in TARGETS:
@@ -966,18 +960,16 @@ costs in speed; here is the same trade on Pendulum.
 """)
 
 if HAVE["pendulum_tau"]:
-    code(
-        r"""
+    code(r"""
 TAUS = [t for t in (1.0, 0.005, 0.0005) if t == 0.005 or runs("pendulum_tau", tau=t)]
 
 
 def tau_runs(t):
-    # (sweep, run names) for tau t; 0.005 is the baseline of pendulum_alpha
-    if t == 0.005:
-        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
-    return "pendulum_tau", runs("pendulum_tau", tau=t)
-
-
+    # 0.005 is the baseline: pendulum_alpha's automatic-alpha runs
+    return setting_runs("pendulum_tau", "tau", t, baseline=0.005)
+""")
+    code(
+        r"""
 tau_rows = [r for t in TAUS for r in eval_rows(*tau_runs(t), tau=t)]
 fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
 plot_bands(tau_rows, group="tau", ax=ax[0])
@@ -999,16 +991,6 @@ plt.show()
         run=False,
     )
     code(r"""
-TAUS = [t for t in (1.0, 0.005, 0.0005) if t == 0.005 or runs("pendulum_tau", tau=t)]
-
-
-def tau_runs(t):
-    # (sweep, run names) for tau t; 0.005 is the baseline of pendulum_alpha
-    if t == 0.005:
-        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
-    return "pendulum_tau", runs("pendulum_tau", tau=t)
-
-
 SOLVED = -400  # an evaluation above this swings up and holds (a random policy scores ~ -1200)
 tau_summary = {}
 print("tau      late return                first step above -400, per seed   worst late eval")
