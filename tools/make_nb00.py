@@ -2,8 +2,8 @@
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbformat.v4 import new_code_cell, new_markdown_cell
+from nbgen import write_notebook
 
 cells = [
     new_markdown_cell(
@@ -54,13 +54,6 @@ cells = [
         'print("Setup complete.")'
     ),
 ]
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "notebooks" / "00_setup_check.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)

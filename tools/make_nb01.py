@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 from textwrap import dedent
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbformat.v4 import new_code_cell, new_markdown_cell
+from nbgen import write_notebook
 
 CELLS: list[tuple[str, str]] = []
 
@@ -1012,24 +1012,19 @@ md(
 )
 
 
-def build() -> nbformat.NotebookNode:
+def build() -> list:
+    """The notebook's cells, with stable ids (nb01-00, nb01-01, ...)."""
     cells = []
     for index, (kind, source) in enumerate(CELLS):
         cell = new_markdown_cell(source) if kind == "markdown" else new_code_cell(source)
         cell.id = f"nb01-{index:02d}"
         cells.append(cell)
-    return new_notebook(
-        cells=cells,
-        metadata={
-            "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-            "language_info": {"name": "python"},
-        },
-    )
+    return cells
 
 
 if __name__ == "__main__":
     out = Path(__file__).resolve().parent.parent / "notebooks" / "01_gaussian_policies.ipynb"
-    nbformat.write(build(), out)
+    write_notebook(build(), out)
     # Format the code cells like the package (ruff format, line length 100).
     ruff = Path(sys.executable).parent / "ruff"
     subprocess.run(

@@ -8,18 +8,10 @@ Run from the repository root, then execute the notebook in place:
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbgen import Cells, write_notebook
 
-cells = []
-
-
-def md(text: str) -> None:
-    cells.append(new_markdown_cell(text.strip("\n")))
-
-
-def code(text: str) -> None:
-    cells.append(new_code_cell(text.strip("\n")))
+cells = Cells()
+md, code = cells.md, cells.code
 
 
 # --------------------------------------------------------------------------------- intro
@@ -1039,13 +1031,6 @@ code(r"""
 print(quiz.check(0, 2))
 """)
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "notebooks" / "02_maximum_entropy_rl.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)

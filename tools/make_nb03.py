@@ -8,18 +8,10 @@ Run from the repository root, then execute the notebook in place:
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbgen import Cells, write_notebook
 
-cells = []
-
-
-def md(text: str) -> None:
-    cells.append(new_markdown_cell(text.strip("\n")))
-
-
-def code(text: str) -> None:
-    cells.append(new_code_cell(text.strip("\n")))
+cells = Cells()
+md, code = cells.md, cells.code
 
 
 # --------------------------------------------------------------------------------- intro
@@ -926,13 +918,6 @@ print(quiz.check(0, 0))
 print(quiz.check(3, 1))
 """)
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "notebooks" / "03_soft_bellman_critics.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)

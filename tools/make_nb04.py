@@ -15,8 +15,7 @@ import csv
 import json
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbgen import Cells, write_notebook
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
@@ -43,18 +42,8 @@ MEDIUM_RUNS = finished_runs("pointmaze_medium_her_s*")
 if "pointmaze_umaze_her_s0" not in HER_RUNS:
     raise SystemExit("results/pointmaze_umaze_her_s0 (the agent the notebook shows) is missing.")
 
-cells = []
-
-
-def md(text: str) -> None:
-    cells.append(new_markdown_cell(text.strip("\n")))
-
-
-def code(text: str, ignore_output: bool = False) -> None:
-    text = text.strip("\n")
-    if ignore_output:
-        text = "# NBVAL_IGNORE_OUTPUT\n" + text
-    cells.append(new_code_cell(text))
+cells = Cells()
+md, code = cells.md, cells.code
 
 
 # --------------------------------------------------------------------------------- intro
@@ -921,13 +910,6 @@ print(quiz.check(0, 3))
 print(quiz.check(1, 1))
 """)
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = ROOT / "notebooks" / "04_sac_pointmaze.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out, "| HER runs:", HER_RUNS, "| no-HER runs:", SAC_RUNS, "| medium:", MEDIUM_RUNS)

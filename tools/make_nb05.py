@@ -24,9 +24,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import nbformat
 import torch
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbgen import Cells, write_notebook
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN = ROOT / "results" / "humanoidstandup_sac_s0"
@@ -123,18 +122,8 @@ SPEED_CONTEXT = (
 )
 FINISHED = SHIPPED_STEP >= TARGET_STEPS
 
-cells = []
-
-
-def md(text: str) -> None:
-    cells.append(new_markdown_cell(text.strip("\n")))
-
-
-def code(text: str, ignore_output: bool = False) -> None:
-    text = text.strip("\n")
-    if ignore_output:
-        text = "# NBVAL_IGNORE_OUTPUT\n" + text
-    cells.append(new_code_cell(text))
+cells = Cells()
+md, code = cells.md, cells.code
 
 
 # --------------------------------------------------------------------------------- intro
@@ -1023,15 +1012,8 @@ print(quiz.check(1, 0))
 print(quiz.check(2, 0))
 """)
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = ROOT / "notebooks" / "05_sac_humanoidstandup.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print(
     f"wrote {out} | SHIPPED_STEP {SHIPPED_STEP} of {TARGET_STEPS} | final eval at {FINAL_STEP}: "
     f"{FINAL_MEAN:.4g} ± {FINAL_STD:.3g} | THRESHOLD {THRESHOLD:.0f}"

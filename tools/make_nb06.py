@@ -30,9 +30,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import nbformat  # noqa: E402
 import numpy as np  # noqa: E402
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook  # noqa: E402
+from nbgen import Cells, write_notebook  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEPS_DIR = ROOT / "results" / "sweeps"
@@ -74,23 +73,17 @@ if not any(r.startswith("alpha=auto__") for r in FINISHED["pendulum_alpha"]):
     )
 HAVE = {name: bool(runs) for name, runs in FINISHED.items()}
 
-cells = []
+cells = Cells()
+md = cells.md
 NS: dict = {}  # the namespace in which this script runs the notebook's computing cells
-
-
-def md(text: str) -> None:
-    cells.append(new_markdown_cell(text.strip("\n")))
 
 
 def code(text: str, run: bool = True, ignore_output: bool = False) -> None:
     """A code cell; ``run``: also execute it here (plot cells are not) to phrase the text."""
-    text = text.strip("\n")
-    if ignore_output:
-        text = "# NBVAL_IGNORE_OUTPUT\n" + text
-    cells.append(new_code_cell(text))
+    cells.code(text, ignore_output)
     if run:
         with contextlib.redirect_stdout(io.StringIO()):
-            exec(compile(text, f"<notebook 06 cell {len(cells)}>", "exec"), NS)
+            exec(compile(cells[-1].source, f"<notebook 06 cell {len(cells)}>", "exec"), NS)
 
 
 def g(name: str):
@@ -1435,13 +1428,6 @@ print(quiz.check(2, 0))
     run=False,
 )
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = ROOT / "notebooks" / "06_what_makes_sac_work.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print(f"wrote {out} | finished runs: " + ", ".join(f"{k} {len(v)}" for k, v in FINISHED.items()))

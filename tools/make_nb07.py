@@ -6,8 +6,8 @@ Execute it afterwards:
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbformat.v4 import new_code_cell, new_markdown_cell
+from nbgen import write_notebook
 
 
 def md(text: str, cell_id: str):
@@ -370,13 +370,6 @@ cells = [
     ),
 ]
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "notebooks" / "07_review_quiz.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)

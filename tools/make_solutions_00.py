@@ -2,8 +2,8 @@
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbformat.v4 import new_code_cell, new_markdown_cell
+from nbgen import write_notebook
 
 cells = [
     new_markdown_cell(
@@ -58,13 +58,6 @@ cells = [
         metadata={"minisac": {"check": "soft_bellman_backup"}},
     ),
 ]
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "solutions" / "00_soft_backups.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)

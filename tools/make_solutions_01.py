@@ -6,8 +6,8 @@ Cell ids are fixed here so that regenerating the notebook gives a clean diff.
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbformat.v4 import new_code_cell, new_markdown_cell
+from nbgen import write_notebook
 
 
 def md(cell_id: str, text: str):
@@ -206,13 +206,6 @@ cells = [
     ),
 ]
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "solutions" / "01_gaussian_policies_exercises.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)

@@ -5,14 +5,11 @@ Then regenerate the student version with ``.venv/bin/python -m minisac.exercises
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbformat.v4 import new_code_cell
+from nbgen import Cells, write_notebook
 
-cells = []
-
-
-def md(text: str) -> None:
-    cells.append(new_markdown_cell(text.strip("\n")))
+cells = Cells()
+md, code = cells.md, cells.code
 
 
 def exercise(exercise_id: str, points: int, source: str) -> None:
@@ -252,13 +249,6 @@ compare it with the critic's $Q(s_t, a_t)$; a critic that sits above the returns
 which clipped double-Q is there to prevent (notebook 06).
 """)
 
-nb = new_notebook(
-    cells=cells,
-    metadata={
-        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-        "language_info": {"name": "python"},
-    },
-)
 out = Path(__file__).resolve().parent.parent / "solutions" / "04_sac_pieces_exercises.ipynb"
-nbformat.write(nb, out)
+write_notebook(cells, out)
 print("wrote", out)
