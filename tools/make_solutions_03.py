@@ -9,21 +9,7 @@ from nbformat.v4 import new_code_cell
 from nbgen import Cells, write_notebook
 
 cells = Cells()
-md, code = cells.md, cells.code
-
-
-def exercise(exercise_id: str, points: int, source: str) -> None:
-    cells.append(
-        new_code_cell(
-            source.strip("\n"), metadata={"minisac": {"exercise": exercise_id, "points": points}}
-        )
-    )
-    cells.append(
-        new_code_cell(
-            f"check.check_{exercise_id}({exercise_id})",
-            metadata={"minisac": {"check": exercise_id}},
-        )
-    )
+md, code, exercise = cells.md, cells.code, cells.exercise
 
 
 md(r"""

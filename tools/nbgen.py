@@ -35,6 +35,22 @@ class Cells(list):
             text = "# NBVAL_IGNORE_OUTPUT\n" + text
         self.append(new_code_cell(text))
 
+    def exercise(self, exercise_id: str, points: int, source: str) -> None:
+        """An exercise cell (the solution; ``minisac.exercises build`` makes the stub) and the
+        cell below it that runs its check, ``check.check_<exercise_id>(<exercise_id>)``."""
+        self.append(
+            new_code_cell(
+                source.strip("\n"),
+                metadata={"minisac": {"exercise": exercise_id, "points": points}},
+            )
+        )
+        self.append(
+            new_code_cell(
+                f"check.check_{exercise_id}({exercise_id})",
+                metadata={"minisac": {"check": exercise_id}},
+            )
+        )
+
 
 def write_notebook(cells: list, path: Path) -> Path:
     """Write ``cells`` as a notebook (nbformat 4, Python 3 kernel) to ``path``."""
