@@ -117,8 +117,7 @@ ABOVE_RANDOM = THRESHOLD >= 1.5 * RANDOM_REFERENCE
 SPEED_CONTEXT = (
     "up to step 140 000 it was shared with other training runs and the run used one torch "
     "thread; the resumed run from 140 000 had it mostly to itself (a few short test jobs ran "
-    "beside it) and two torch threads "
-    "(`--threads 2`)."
+    "beside it) and two torch threads (`--threads 2`)."
 )
 FINISHED = SHIPPED_STEP >= TARGET_STEPS
 
@@ -456,10 +455,13 @@ RESUMES = []  # (step, buffer restored?) for each "resumed at step N: ..." line
 for line in (
     (RUN / "COMMAND.txt").read_text().splitlines() if (RUN / "COMMAND.txt").exists() else []
 ):
-    if line.startswith("resumed at step ") and int(line.split()[3].rstrip(":")) <= SHIPPED_STEP:
+    if not line.startswith("resumed at step "):
+        continue
+    resumed_at = int(line.split()[3].rstrip(":"))  # "resumed at step 140000: python -m ..."
+    if resumed_at <= SHIPPED_STEP:
         # Lines written before the trainer recorded the buffer (no "buffer:" field) come from
-        # resumes without buffer.pt: the trainer's warning is kept in resume_at_<step>.log.
-        RESUMES.append((int(line.split()[3].rstrip(":")), line.endswith("buffer: restored")))
+        # resumes without buffer.pt.
+        RESUMES.append((resumed_at, line.endswith("buffer: restored")))
 
 
 def resume_jump(step: int) -> str:
@@ -474,25 +476,30 @@ def resume_jump(step: int) -> str:
     )
 
 
-if RESUMES:
-    resume_items = "\n".join(
-        f"* at step {n(step)}: "
-        + (
-            "the replay buffer was restored from `buffer.pt`, so nothing was lost."
-            if restored
-            else "without its replay buffer (not saved, see `resume_at_"
-            f"{step}.log` beside the run), so the agent went on with the weights, optimiser and "
-            "random-number states of the checkpoint but an **empty buffer**: for the first "
-            "transitions after the resume every minibatch is drawn from a few episodes of the "
-            "current policy only. The run is therefore not the one an uninterrupted run would "
-            "have been. " + resume_jump(step)
-        )
-        for step, restored in RESUMES
+def resume_item(step: int, restored: bool) -> str:
+    """One bullet of the interruptions paragraph: what a resume at ``step`` kept and lost."""
+    if restored:
+        return f"* at step {n(step)}: the replay buffer was restored from `buffer.pt`, so nothing was lost."
+    log = RUN / f"resume_at_{step}.log"
+    why = (
+        f"not saved; the trainer's warning is in `{log.name}` beside the run"
+        if log.exists()
+        else "not saved"
     )
+    return (
+        f"* at step {n(step)}: without its replay buffer ({why}), so the agent went on with the "
+        "weights, optimiser and random-number states of the checkpoint but an **empty buffer**: "
+        "for the first transitions after the resume every minibatch is drawn from a few episodes "
+        "of the current policy only. The run is therefore not the one an uninterrupted run would "
+        "have been. " + resume_jump(step)
+    )
+
+
+if RESUMES:
     md(
         "**Interruptions.** The run was stopped and resumed with `--resume` "
         f"({'once' if len(RESUMES) == 1 else f'{len(RESUMES)} times'}; one line each in "
-        "`COMMAND.txt`):\n\n" + resume_items
+        "`COMMAND.txt`):\n\n" + "\n".join(resume_item(step, kept) for step, kept in RESUMES)
     )
 
 md(r"""
