@@ -3,6 +3,7 @@ states for it, and its checkpoint reproduces its last evaluation when evaluated 
 
 Thresholds (deterministic evaluation, action tanh(μ)):
   Pendulum-v1 (3 seeds):              mean return >= -200 over 10 episodes by 20 000 steps
+  the same with --precision bfloat16 (3 seeds): the same threshold
   PointMaze_UMaze-v3 with HER (3):    success rate >= 0.95 over 20 episodes by 30 000 steps
   HumanoidStandup-v5 (seed 0):        mean return >= 1.0e5 over 5 episodes by 300 000 steps
 The runs without HER and the Medium maze have no threshold: the course reports their figures.
@@ -24,6 +25,10 @@ RESULTS = Path(__file__).resolve().parent.parent / "results"
 # run folder: (env id, eval column, threshold, by step, evaluation episodes)
 THRESHOLDS = {
     **{f"pendulum_sac_s{s}": ("Pendulum-v1", "mean_return", -200.0, 20_000, 10) for s in range(3)},
+    **{
+        f"pendulum_sac_bf16_s{s}": ("Pendulum-v1", "mean_return", -200.0, 20_000, 10)
+        for s in range(3)
+    },
     **{
         f"pointmaze_umaze_her_s{s}": ("PointMaze_UMaze-v3", "success_rate", 0.95, 30_000, 20)
         for s in range(3)
@@ -67,6 +72,14 @@ def test_shipped_run_meets_its_threshold_in_time(name):
     assert max(in_time) >= threshold, (
         f"{name}: best {column} by step {by_step} is {max(in_time)}, below {threshold}"
     )
+
+
+@pytest.mark.parametrize("name", ALL_RUNS)
+def test_shipped_run_used_the_precision_its_name_says(name):
+    """The bfloat16 runs back the README's claim that the opt-in precision learns as well."""
+    config = json.loads((RESULTS / name / "config.json").read_text())
+    expected = "bfloat16" if "_bf16_" in name else "float32"
+    assert config["sac"]["precision"] == expected
 
 
 @pytest.mark.parametrize("name", ALL_RUNS)
