@@ -18,8 +18,8 @@ each thread, so the timing is wall-clock instead: run it on an otherwise idle ma
 
 The update rate is also compared with the machine's dense-matmul ceiling: the FLOPs of one
 update (all matrix multiplies of the forward and backward passes, counted below) divided by the
-time of one update, relative to the GFLOP/s of a large float32 matmul with the same threads, measured
-in the same run.
+time of one update, relative to the best GFLOP/s of square float32 matmuls (256 to 1024 wide)
+with the same threads, measured in the same run.
 """
 
 from __future__ import annotations
@@ -52,12 +52,12 @@ def minisac_steps_per_s(
     from minisac.sac import SACConfig
     from minisac.train import TrainConfig, train
 
-    out = tempfile.mkdtemp(prefix="bench_minisac_")
+    out = tempfile.TemporaryDirectory(prefix="bench_minisac_")  # the run folder is thrown away
     config = TrainConfig(
         env_id=env_id,
         steps=warmup + steps,
         seed=seed,
-        out=out,
+        out=out.name,
         her=env_id in GOAL_ENVS,
         eval_every=0,
         eval_episodes=1,
@@ -81,6 +81,7 @@ def minisac_steps_per_s(
         train(config)
     finally:
         mt.SAC.update = original
+        out.cleanup()
     # marks[0] is the first update (step = warmup); marks[-1] the last (step = warmup + steps)
     return (len(marks) - 1) / (marks[-1] - marks[0])
 
@@ -158,14 +159,23 @@ def update_flops(obs_dim: int, act_dim: int, batch: int = 256, hidden=(256, 256)
     return 2.0 * batch * (target + critic_step + actor_step)
 
 
-def matmul_ceiling_gflops(n: int = 256, k: int = 1024, repeats: int = 200) -> float:
-    a, b = torch.randn(n, k), torch.randn(k, n)
-    for _ in range(10):
-        a @ b
-    t = CLOCK()
-    for _ in range(repeats):
-        a @ b
-    return 2 * n * k * n * repeats / (CLOCK() - t) / 1e9
+def matmul_ceiling_gflops(sizes=(256, 512, 1024), seconds: float = 0.5) -> float:
+    """Best GFLOP/s of square float32 matmuls of these sizes, with the current torch threads.
+
+    Several sizes because a small matmul is not split over threads: a 256-wide one runs on one
+    core whatever ``torch.set_num_threads`` says, a 1024-wide one uses both.
+    """
+    best = 0.0
+    for n in sizes:
+        a, b = torch.randn(n, n), torch.randn(n, n)
+        for _ in range(3):
+            a @ b
+        repeats, t = 0, CLOCK()
+        while CLOCK() - t < seconds:
+            a @ b
+            repeats += 1
+        best = max(best, 2 * n**3 * repeats / (CLOCK() - t) / 1e9)
+    return best
 
 
 def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
@@ -197,12 +207,17 @@ def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
     return repeats / (CLOCK() - t), obs_dim, act_dim
 
 
+def spread(ratios: list[float]) -> str:
+    """'(lowest–highest)' of the paired ratios, for the table."""
+    return f"({min(ratios):.2f}–{max(ratios):.2f})" if ratios else ""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", nargs="+", default=ENVS)
     parser.add_argument("--warmup", type=int, default=1000)
     parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--repeats", type=int, default=2, help="alternating runs per library")
+    parser.add_argument("--repeats", type=int, default=3, help="alternating runs per library")
     parser.add_argument("--bf16", action="store_true", help="also time --precision bfloat16")
     parser.add_argument("--json", default=None, help="also write the results here")
     parser.add_argument(
@@ -243,6 +258,9 @@ def main() -> None:
             "minisac_bf16_steps_per_s": float(np.median(bf16_runs)) if bf16_runs else None,
             "bf16_ratio": float(np.median(bf16_runs)) / theirs if bf16_runs else None,
             "sb3_runs": theirs_runs,
+            # run k of minisac over run k of SB3 (timed back to back): the spread of the ratio
+            "paired_ratios": [o / t for o, t in zip(ours_runs, theirs_runs, strict=True)],
+            "paired_bf16_ratios": [o / t for o, t in zip(bf16_runs, theirs_runs, strict=False)],
             "minisac_updates_per_s": rate,
             "update_gflop": flops / 1e9,
             "fraction_of_matmul_ceiling": rate * flops / 1e9 / ceiling,
@@ -251,17 +269,22 @@ def main() -> None:
         print(json.dumps(row), flush=True)
     print()
     print(
-        "| env | minisac steps/s | SB3 steps/s | ratio | minisac bf16 steps/s | bf16 ratio "
+        "| env | minisac steps/s | SB3 steps/s | ratio (paired range) | minisac bf16 steps/s "
+        "| bf16 ratio "
         "| updates/s | GFLOP/update | of ceiling |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         bf16 = r["minisac_bf16_steps_per_s"]
-        bf16_text = f"{bf16:.1f} | {r['bf16_ratio']:.2f}×" if bf16 else "– | –"
+        bf16_text = (
+            f"{bf16:.1f} | {r['bf16_ratio']:.2f}× {spread(r['paired_bf16_ratios'])}"
+            if bf16
+            else "– | –"
+        )
         print(
             f"| {r['env']} | {r['minisac_steps_per_s']:.1f} | {r['sb3_steps_per_s']:.1f} | "
-            f"{r['ratio']:.2f}× | {bf16_text} | {r['minisac_updates_per_s']:.1f} | "
-            f"{r['update_gflop']:.3f} | {100 * r['fraction_of_matmul_ceiling']:.0f}% |"
+            f"{r['ratio']:.2f}× {spread(r['paired_ratios'])} | {bf16_text} | "
+            f"{r['minisac_updates_per_s']:.1f} | {r['update_gflop']:.3f} | {100 * r['fraction_of_matmul_ceiling']:.0f}% |"
         )
     if args.json:
         with open(args.json, "w") as f:
