@@ -19,7 +19,7 @@ each thread, so the timing is wall-clock instead: run it on an otherwise idle ma
 The update rate is also compared with the machine's dense-matmul ceiling: the FLOPs of one
 update (all matrix multiplies of the forward and backward passes, counted below) divided by the
 time of one update, relative to the best GFLOP/s of square float32 matmuls (256 to 1024 wide)
-with the same threads, measured in the same run.
+with the same threads, measured in the same run, just before that environment's update rate.
 """
 
 from __future__ import annotations
@@ -230,7 +230,9 @@ def main() -> None:
 
     ceiling = matmul_ceiling_gflops()
     print(f"os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()}")
-    print(f"dense float32 matmul ceiling ({args.threads} thread(s)): {ceiling:.1f} GFLOP/s")
+    print(
+        f"dense float32 matmul ceiling ({args.threads} thread(s)): {ceiling:.1f} GFLOP/s at start"
+    )
     rows = []
     for env_id in args.envs:
         # Alternate the two libraries so that load from other processes hits both alike.
@@ -247,6 +249,9 @@ def main() -> None:
                     )
                 )
         ours, theirs = float(np.median(ours_runs)), float(np.median(theirs_runs))
+        # The ceiling is measured again right before the update rate, so that a moment of load
+        # from elsewhere on the machine hits both alike.
+        row_ceiling = matmul_ceiling_gflops()
         rate, obs_dim, act_dim = update_rate(env_id)
         flops = update_flops(obs_dim, act_dim)
         row = {
@@ -263,7 +268,8 @@ def main() -> None:
             "paired_bf16_ratios": [o / t for o, t in zip(bf16_runs, theirs_runs, strict=False)],
             "minisac_updates_per_s": rate,
             "update_gflop": flops / 1e9,
-            "fraction_of_matmul_ceiling": rate * flops / 1e9 / ceiling,
+            "matmul_ceiling_gflops": row_ceiling,
+            "fraction_of_matmul_ceiling": rate * flops / 1e9 / row_ceiling,
         }
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -289,7 +295,9 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as f:
             record = {"threads": args.threads, "clock": CLOCK.__name__}
-            json.dump({**record, "matmul_ceiling_gflops": ceiling, "rows": rows}, f, indent=2)
+            json.dump(
+                {**record, "matmul_ceiling_gflops_at_start": ceiling, "rows": rows}, f, indent=2
+            )
 
 
 if __name__ == "__main__":
