@@ -79,7 +79,9 @@ def test_shipped_run_used_the_precision_its_name_says(name):
     """The bfloat16 runs back the README's claim that the opt-in precision learns as well."""
     config = json.loads((RESULTS / name / "config.json").read_text())
     expected = "bfloat16" if "_bf16_" in name else "float32"
-    assert config["sac"]["precision"] == expected
+    # Runs made before the precision switch existed (pendulum_sac_s0, pointmaze_umaze_her_s0)
+    # have no entry: they ran at float32, the only precision there was.
+    assert config["sac"].get("precision", "float32") == expected
 
 
 @pytest.mark.parametrize("name", ALL_RUNS)
