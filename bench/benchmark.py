@@ -162,8 +162,8 @@ def update_flops(obs_dim: int, act_dim: int, batch: int = 256, hidden=(256, 256)
 def matmul_ceiling_gflops(sizes=(256, 512, 1024), seconds: float = 0.5) -> float:
     """Best GFLOP/s of square float32 matmuls of these sizes, with the current torch threads.
 
-    Several sizes because a small matmul is not split over threads: a 256-wide one runs on one
-    core whatever ``torch.set_num_threads`` says, a 1024-wide one uses both.
+    Several sizes because MKL does not split every matmul over threads: a 256 × 1024 × 256 one
+    stays on one core whatever ``torch.set_num_threads`` says, a 1024-wide square one uses both.
     """
     best = 0.0
     for n in sizes:
@@ -290,7 +290,8 @@ def main() -> None:
         print(
             f"| {r['env']} | {r['minisac_steps_per_s']:.1f} | {r['sb3_steps_per_s']:.1f} | "
             f"{r['ratio']:.2f}× {spread(r['paired_ratios'])} | {bf16_text} | "
-            f"{r['minisac_updates_per_s']:.1f} | {r['update_gflop']:.3f} | {100 * r['fraction_of_matmul_ceiling']:.0f}% |"
+            f"{r['minisac_updates_per_s']:.1f} | {r['update_gflop']:.3f} | "
+            f"{100 * r['fraction_of_matmul_ceiling']:.0f}% |"
         )
     if args.json:
         with open(args.json, "w") as f:
