@@ -178,17 +178,11 @@ def matmul_ceiling_gflops(sizes=(256, 512, 1024), seconds: float = 0.5) -> float
     return best
 
 
-def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
-    """Pure minisac update rate (updates/s) on a fixed batch, and the env's dims."""
+def random_batch(obs_dim: int, act_dim: int, rng: np.random.Generator, batch_size: int = 256):
+    """A minibatch from a buffer of 2000 random transitions (episodes of 200): update input."""
     from minisac.buffer import ReplayBuffer
-    from minisac.envs import make_env
-    from minisac.sac import SAC, SACConfig
 
-    env = make_env(env_id, seed=0)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    agent = SAC(obs_dim, act_dim, SACConfig())
     buffer = ReplayBuffer(5000, obs_dim, act_dim)
-    rng = np.random.default_rng(0)
     for i in range(2000):
         buffer.add(
             rng.standard_normal(obs_dim),
@@ -198,7 +192,18 @@ def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
             False,
             i % 200 == 199,
         )
-    batch = buffer.sample(256, rng)
+    return buffer.sample(batch_size, rng)
+
+
+def update_rate(env_id: str, repeats: int = 100) -> tuple[float, int, int]:
+    """Pure minisac update rate (updates/s) on a fixed batch, and the env's dims."""
+    from minisac.envs import make_env
+    from minisac.sac import SAC, SACConfig
+
+    env = make_env(env_id, seed=0)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    agent = SAC(obs_dim, act_dim, SACConfig())
+    batch = random_batch(obs_dim, act_dim, np.random.default_rng(0))
     for _ in range(10):
         agent.update(batch, return_floats=False)
     t = CLOCK()

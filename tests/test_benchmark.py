@@ -13,7 +13,6 @@ import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from minisac.buffer import ReplayBuffer
 from minisac.sac import SAC, SACConfig
 
 BENCH = Path(__file__).resolve().parents[1] / "bench" / "benchmark.py"
@@ -36,12 +35,7 @@ def test_update_flops_equal_torch_flop_counter(bench, obs_dim, act_dim):
     """The 'fraction of the matmul ceiling' rests on update_flops: it must count what runs."""
     torch.manual_seed(0)
     agent = SAC(obs_dim, act_dim, SACConfig())
-    rng = np.random.default_rng(0)
-    buffer = ReplayBuffer(1000, obs_dim, act_dim)
-    for i in range(300):
-        obs, next_obs = rng.standard_normal(obs_dim), rng.standard_normal(obs_dim)
-        buffer.add(obs, rng.uniform(-1, 1, act_dim), 0.0, next_obs, False, i % 100 == 99)
-    batch = buffer.sample(256, rng)
+    batch = bench.random_batch(obs_dim, act_dim, np.random.default_rng(0))
     with FlopCounterMode(display=False) as counter:
         agent.update(batch, return_floats=False)
     assert counter.get_total_flops() == bench.update_flops(obs_dim, act_dim)
