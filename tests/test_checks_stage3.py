@@ -233,13 +233,20 @@ def test_the_student_style_update_without_mistakes_passes(capsys):
     assert capsys.readouterr().out.startswith("✅")
 
 
+@pytest.mark.parametrize("seed", [0, 5])
+def test_an_actor_step_without_frozen_critic_passes(seed, capsys):
+    # The actor's loss reaches the critic's .grad; the critic_optimizer.zero_grad() before the
+    # critic's next backward() clears it, so the update is SAC's (losses.actor_loss allows it).
+    checks.check_sac_update(partial(student_update, mistake="no_frozen"), seed=seed)
+    assert capsys.readouterr().out.startswith("✅")
+
+
 @pytest.mark.parametrize(
     ("mistake", "named"),
     [
         ("target_with_grad", "the CRITIC loss sent a gradient into the actor"),
         ("alpha_not_detached_critic", "the CRITIC loss sent a gradient into log_alpha"),
         ("alpha_not_detached_actor", "the ACTOR loss sent a gradient into log_alpha"),
-        ("no_frozen", "the ACTOR loss sent a gradient into the critic"),
         ("temperature_not_detached", "detach log π(ã|s) in it"),
         ("actor_first", "the actor stepped before the critic"),
         ("buffer_action", "the actor loss uses the buffer's action"),

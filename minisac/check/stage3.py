@@ -371,12 +371,16 @@ _LEAKS = {
     ("actor", "log_alpha"): "the ACTOR loss sent a gradient into log_alpha.\nLikely mistake: α "
     "is not detached in the actor loss. Only the temperature loss trains log α; use the "
     "constant alpha = log_alpha.detach().exp()",
-    ("actor", "critic"): "the ACTOR loss sent a gradient into the critic.\nLikely mistake: Q(s, "
-    "ã) for the actor was computed with the critic's weights trainable; compute it inside "
-    "`with minisac.nets.frozen(critic):`",
     ("alpha", "actor"): "the TEMPERATURE loss sent a gradient into the actor.\nLikely mistake: "
     "log π(ã|s) is not detached in the temperature loss; it must move only log α",
 }
+
+
+# Gradients that may reach another network: the actor's loss may reach the critic's .grad,
+# because every accepted way of keeping it out of the critic's update is correct: frozen(critic),
+# critic.requires_grad_(False) and back, or leaving it in .grad for the critic_optimizer.zero_grad()
+# that comes before the critic's next backward() (minisac.losses.actor_loss says the same).
+_ALLOWED_LEAKS = {("actor", "critic")}
 
 
 def _check_leaks(name: str, log: list, inputs: str) -> None:
@@ -388,6 +392,8 @@ def _check_leaks(name: str, log: list, inputs: str) -> None:
             reached.add(who)
             continue
         for other in sorted(reached - {owner[who]}):
+            if (who, other) in _ALLOWED_LEAKS:
+                continue
             detail = _LEAKS.get(
                 (who, other),
                 f"the loss stepped by {who}_optimizer also sent a gradient into {other}.\n"
