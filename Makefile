@@ -32,8 +32,8 @@ test: setup
 	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest --nbval notebooks/ --nbval-current-env --nbval-sanitize-with notebooks/nbval_sanitize.cfg -p no:cacheprovider
 
 lint: setup
-	$(BIN)/ruff check minisac tests bench tools
-	$(BIN)/ruff format --check minisac tests bench tools
+	$(BIN)/ruff check minisac tests bench tools notebooks solutions
+	$(BIN)/ruff format --check minisac tests bench tools notebooks solutions
 
 # Retake the README gallery (docs/gallery/*.png) with the browser tests.
 gallery: setup

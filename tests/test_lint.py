@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-CHECKED = ["minisac", "tests", "bench", "tools"]
+CHECKED = ["minisac", "tests", "bench", "tools", "notebooks", "solutions"]
 
 
 @pytest.mark.parametrize("command", [["check"], ["format", "--check"]], ids=["lint", "format"])

@@ -1,28 +1,26 @@
-"""Writes notebooks/07_review_quiz.ipynb, the review quiz over the whole course.
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
 
-Execute it afterwards:
-    .venv/bin/jupyter nbconvert --to notebook --execute --inplace notebooks/07_review_quiz.ipynb
-"""
+# %% [markdown]
+# # 07 · Review quiz
+#
+# Fourteen questions spanning the whole course, in four parts: policy gradients and their variance, maximum entropy, soft policy iteration and its convergence argument, and the design choices of SAC. Every option has an explanation, right or wrong, so a wrong answer teaches as much as a right one. Run each cell in JupyterLab to answer; without a kernel you see the questions only.
+#
+# After the quizzes, a few cells check with `minisac` the facts that the explanations rely on, so that the answers are not just words.
 
-from pathlib import Path
+# %%
+from minisac.quiz import Question, Quiz
 
-from nbformat.v4 import new_code_cell, new_markdown_cell
-from nbgen import write_notebook
+# %% [markdown]
+# ## 1. Policy gradients and their variance
 
-
-def md(text: str, cell_id: str):
-    cell = new_markdown_cell(text)
-    cell.id = cell_id
-    return cell
-
-
-def code(text: str, cell_id: str):
-    cell = new_code_cell(text)
-    cell.id = cell_id
-    return cell
-
-
-POLICY_GRADIENTS = """policy_gradients = Quiz(
+# %%
+policy_gradients = Quiz(
     [
         Question(
             "The score-function (REINFORCE) estimator of ∇_θ E_π[f(a)] averages f(a) ∇_θ log π_θ(a). "
@@ -81,9 +79,13 @@ POLICY_GRADIENTS = """policy_gradients = Quiz(
     title="1. Policy gradients and their variance",
     shuffle=1,
 )
-policy_gradients.show()"""
+policy_gradients.show()
 
-MAXENT = """maximum_entropy = Quiz(
+# %% [markdown]
+# ## 2. Maximum entropy
+
+# %%
+maximum_entropy = Quiz(
     [
         Question(
             "In the convention of this course, the soft value is V(s) = Σ_a π(a|s)[Q(s,a) − α log π(a|s)]. "
@@ -157,9 +159,13 @@ MAXENT = """maximum_entropy = Quiz(
     title="2. Maximum entropy",
     shuffle=2,
 )
-maximum_entropy.show()"""
+maximum_entropy.show()
 
-SPI = """soft_policy_iteration = Quiz(
+# %% [markdown]
+# ## 3. Soft policy iteration
+
+# %%
+soft_policy_iteration = Quiz(
     [
         Question(
             "Soft policy evaluation converges from any starting Q because the soft Bellman operator is…",
@@ -216,9 +222,13 @@ SPI = """soft_policy_iteration = Quiz(
     title="3. Soft policy iteration and its convergence",
     shuffle=3,
 )
-soft_policy_iteration.show()"""
+soft_policy_iteration.show()
 
-SAC = """sac_design = Quiz(
+# %% [markdown]
+# ## 4. SAC's design choices
+
+# %%
+sac_design = Quiz(
     [
         Question(
             "Why does SAC bootstrap from min(Q̄₁, Q̄₂) rather than from a single critic?",
@@ -291,85 +301,61 @@ SAC = """sac_design = Quiz(
     title="4. SAC's design choices",
     shuffle=4,
 )
-sac_design.show()"""
+sac_design.show()
 
-cells = [
-    md(
-        "# 07 · Review quiz\n\n"
-        "Fourteen questions spanning the whole course, in four parts: policy gradients and their "
-        "variance, maximum entropy, soft policy iteration and its convergence argument, and the "
-        "design choices of SAC. Every option has an explanation, right or wrong, so a wrong "
-        "answer teaches as much as a right one. Run each cell in JupyterLab to answer; without a "
-        "kernel you see the questions only.\n\n"
-        "After the quizzes, a few cells check with `minisac` the facts that the explanations rely "
-        "on, so that the answers are not just words.",
-        "intro",
-    ),
-    code("from minisac.quiz import Question, Quiz", "imports"),
-    md("## 1. Policy gradients and their variance", "h-pg"),
-    code(POLICY_GRADIENTS, "quiz-pg"),
-    md("## 2. Maximum entropy", "h-maxent"),
-    code(MAXENT, "quiz-maxent"),
-    md("## 3. Soft policy iteration", "h-spi"),
-    code(SPI, "quiz-spi"),
-    md("## 4. SAC's design choices", "h-sac"),
-    code(SAC, "quiz-sac"),
-    md(
-        "## The facts behind the answers\n\n"
-        "Each explanation above points at something the course measured. Here are three of those "
-        "facts, checked once more with the oracle, so that this review rests on computation.",
-        "h-facts",
-    ),
-    code(
-        "import numpy as np\n\n"
-        "from minisac import tabular\n"
-        "from minisac.gridworlds import random_mdp\n\n"
-        "mdp = random_mdp(6, 3, gamma=0.9, seed=7)\n"
-        "rng = np.random.default_rng(0)\n"
-        "pi = rng.dirichlet(np.ones(3), size=6)\n"
-        "alpha = 0.5\n\n"
-        "# Lemma 1: the soft Bellman operator is a gamma-contraction in the sup norm.\n"
-        "Q1, Q2 = rng.normal(size=(2, 6, 3)) * 5\n"
-        "T1 = tabular.soft_bellman_operator(mdp, Q1, pi, alpha)\n"
-        "T2 = tabular.soft_bellman_operator(mdp, Q2, pi, alpha)\n"
-        "ratio = np.abs(T1 - T2).max() / np.abs(Q1 - Q2).max()\n"
-        'print(f"contraction ratio {ratio:.3f} <= gamma = {mdp.gamma}")\n'
-        "assert ratio <= mdp.gamma\n\n"
-        "# Lemma 2: one soft improvement step raises Q everywhere.\n"
-        "Q_old = tabular.soft_policy_evaluation(mdp, pi, alpha)\n"
-        "Q_new = tabular.soft_policy_evaluation(mdp, tabular.soft_policy_improvement(Q_old, alpha), alpha)\n"
-        'print(f"smallest change of Q after one improvement: {(Q_new - Q_old).min():.4f}")\n'
-        "assert np.all(Q_new >= Q_old - 1e-12)\n\n"
-        "# alpha -> 0 and alpha -> infinity.\n"
-        "Q_hard, _ = tabular.value_iteration(mdp)\n"
-        "pi_cold, _ = tabular.soft_policy_iteration(mdp, 1e-4)\n"
-        "pi_hot, _ = tabular.soft_policy_iteration(mdp, 1e4)\n"
-        'print("cold policy = greedy policy:", bool(np.all(pi_cold.argmax(1) == Q_hard.argmax(1))))\n'
-        'print(f"hot policy, largest distance from uniform: {np.abs(pi_hot - 1 / 3).max():.1e}")\n'
-        "assert np.all(pi_cold.argmax(1) == Q_hard.argmax(1)) and np.abs(pi_hot - 1 / 3).max() < 1e-3",
-        "facts-tabular",
-    ),
-    code(
-        "import torch\n\n"
-        "from minisac.losses import soft_bellman_target\n\n"
-        "# Time-limit truncation bootstraps; true termination does not.\n"
-        "reward = torch.tensor([1.0, 1.0])\n"
-        "terminated = torch.tensor([0.0, 1.0])  # first: truncated by the time limit; second: terminal\n"
-        "next_q = torch.tensor([[5.0, 5.0], [4.0, 4.0]])  # two critics, two transitions\n"
-        "next_log_prob = torch.tensor([-1.0, -1.0])\n"
-        "y = soft_bellman_target(reward, terminated, next_q, next_log_prob, alpha=0.2, gamma=0.99)\n"
-        'print("targets:", [round(v, 3) for v in y.tolist()])\n'
-        "assert torch.allclose(y, torch.tensor([1 + 0.99 * (4.0 + 0.2), 1.0]))",
-        "facts-target",
-    ),
-    code(
-        "# The feedback a student sees for two of the answers:\n"
-        "print(policy_gradients.check(0, 0))\n"
-        "print(sac_design.check(1, 1))",
-        "feedback-demo",
-    ),
-]
+# %% [markdown]
+# ## The facts behind the answers
+#
+# Each explanation above points at something the course measured. Here are three of those facts, checked once more with the oracle, so that this review rests on computation.
 
-out = Path(__file__).resolve().parent.parent / "notebooks" / "07_review_quiz.ipynb"
-write_notebook(cells, out)
-print("wrote", out)
+# %%
+import numpy as np
+
+from minisac import tabular
+from minisac.gridworlds import random_mdp
+
+mdp = random_mdp(6, 3, gamma=0.9, seed=7)
+rng = np.random.default_rng(0)
+pi = rng.dirichlet(np.ones(3), size=6)
+alpha = 0.5
+
+# Lemma 1: the soft Bellman operator is a gamma-contraction in the sup norm.
+Q1, Q2 = rng.normal(size=(2, 6, 3)) * 5
+T1 = tabular.soft_bellman_operator(mdp, Q1, pi, alpha)
+T2 = tabular.soft_bellman_operator(mdp, Q2, pi, alpha)
+ratio = np.abs(T1 - T2).max() / np.abs(Q1 - Q2).max()
+print(f"contraction ratio {ratio:.3f} <= gamma = {mdp.gamma}")
+assert ratio <= mdp.gamma
+
+# Lemma 2: one soft improvement step raises Q everywhere.
+Q_old = tabular.soft_policy_evaluation(mdp, pi, alpha)
+Q_new = tabular.soft_policy_evaluation(mdp, tabular.soft_policy_improvement(Q_old, alpha), alpha)
+print(f"smallest change of Q after one improvement: {(Q_new - Q_old).min():.4f}")
+assert np.all(Q_new >= Q_old - 1e-12)
+
+# alpha -> 0 and alpha -> infinity.
+Q_hard, _ = tabular.value_iteration(mdp)
+pi_cold, _ = tabular.soft_policy_iteration(mdp, 1e-4)
+pi_hot, _ = tabular.soft_policy_iteration(mdp, 1e4)
+print("cold policy = greedy policy:", bool(np.all(pi_cold.argmax(1) == Q_hard.argmax(1))))
+print(f"hot policy, largest distance from uniform: {np.abs(pi_hot - 1 / 3).max():.1e}")
+assert np.all(pi_cold.argmax(1) == Q_hard.argmax(1)) and np.abs(pi_hot - 1 / 3).max() < 1e-3
+
+# %%
+import torch
+
+from minisac.losses import soft_bellman_target
+
+# Time-limit truncation bootstraps; true termination does not.
+reward = torch.tensor([1.0, 1.0])
+terminated = torch.tensor([0.0, 1.0])  # first: truncated by the time limit; second: terminal
+next_q = torch.tensor([[5.0, 5.0], [4.0, 4.0]])  # two critics, two transitions
+next_log_prob = torch.tensor([-1.0, -1.0])
+y = soft_bellman_target(reward, terminated, next_q, next_log_prob, alpha=0.2, gamma=0.99)
+print("targets:", [round(v, 3) for v in y.tolist()])
+assert torch.allclose(y, torch.tensor([1 + 0.99 * (4.0 + 0.2), 1.0]))
+
+# %%
+# The feedback a student sees for two of the answers:
+print(policy_gradients.check(0, 0))
+print(sac_design.check(1, 1))

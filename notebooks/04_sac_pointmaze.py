@@ -1,76 +1,34 @@
-"""Writes notebooks/04_sac_pointmaze.ipynb (full SAC with HER on the sparse PointMaze).
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
 
-Run from the repository root, then execute the notebook in place:
+# %% [markdown]
+# # 04 · SAC on a sparse-reward maze
+#
+# Notebooks 01 to 03 built the pieces of Soft Actor-Critic one at a time and checked each against
+# an exact answer: the squashed Gaussian policy and its log-density, the soft Bellman target, the
+# critic, actor and temperature losses, and Polyak-averaged target networks. This notebook puts
+# them together and lets the result loose on a task where nothing is exact any more:
+#
+# 1. **assemble** one SAC update from those functions, in view, and check it against the
+#    package's `SAC.update`;
+# 2. **train** it live on `PointMaze_UMaze-v3`, a ball rolling through a U-shaped maze that is
+#    rewarded only when it touches the goal;
+# 3. see **why sparse reward is hard**, what the replay buffer does for the few successes, and
+#    what **hindsight experience replay** (HER) adds; compare with and without HER on shipped
+#    multi-seed runs;
+# 4. **look at the trained policy**: frames of it reaching a goal, its actions over the maze as a
+#    vector field, and its learned value function as a heat map;
+# 5. move the goal each time it is reached (the **moving target**) and look at the harder
+#    `PointMaze_Medium-v3` as an open challenge.
+#
+# Everything runs on the CPU; the live training cell takes under a minute on a laptop.
 
-    .venv/bin/python tools/make_nb04.py
-    .venv/bin/jupyter nbconvert --to notebook --execute --inplace notebooks/04_sac_pointmaze.ipynb
-
-The shipped runs the notebook shows are listed explicitly in its cells (so that the stored outputs
-do not change when a new run lands under results/). This script globs results/ for FINISHED runs
-(the last row of eval.csv at the run's final step) when it writes the notebook: re-run it, then
-re-execute the notebook, to pick up runs that finished since.
-"""
-
-import csv
-import json
-from pathlib import Path
-
-from nbgen import Cells, write_notebook
-
-ROOT = Path(__file__).resolve().parent.parent
-RESULTS = ROOT / "results"
-
-
-def finished_runs(pattern: str) -> list[str]:
-    """Names of run folders matching ``pattern`` whose eval.csv reached the run's final step."""
-    names = []
-    for run in sorted(RESULTS.glob(pattern)):
-        config, evals = run / "config.json", run / "eval.csv"
-        if not (config.exists() and evals.exists() and (run / "checkpoint.pt").exists()):
-            continue
-        steps = json.loads(config.read_text())["steps"]
-        with evals.open() as f:
-            rows = list(csv.DictReader(f))
-        if rows and int(rows[-1]["step"]) >= steps:
-            names.append(run.name)
-    return names
-
-
-HER_RUNS = finished_runs("pointmaze_umaze_her_s*")
-SAC_RUNS = finished_runs("pointmaze_umaze_sac_s*")
-MEDIUM_RUNS = finished_runs("pointmaze_medium_her_s*")
-if "pointmaze_umaze_her_s0" not in HER_RUNS:
-    raise SystemExit("results/pointmaze_umaze_her_s0 (the agent the notebook shows) is missing.")
-
-cells = Cells()
-md, code = cells.md, cells.code
-
-
-# --------------------------------------------------------------------------------- intro
-md(r"""
-# 04 · SAC on a sparse-reward maze
-
-Notebooks 01 to 03 built the pieces of Soft Actor-Critic one at a time and checked each against
-an exact answer: the squashed Gaussian policy and its log-density, the soft Bellman target, the
-critic, actor and temperature losses, and Polyak-averaged target networks. This notebook puts
-them together and lets the result loose on a task where nothing is exact any more:
-
-1. **assemble** one SAC update from those functions, in view, and check it against the
-   package's `SAC.update`;
-2. **train** it live on `PointMaze_UMaze-v3`, a ball rolling through a U-shaped maze that is
-   rewarded only when it touches the goal;
-3. see **why sparse reward is hard**, what the replay buffer does for the few successes, and
-   what **hindsight experience replay** (HER) adds; compare with and without HER on shipped
-   multi-seed runs;
-4. **look at the trained policy**: frames of it reaching a goal, its actions over the maze as a
-   vector field, and its learned value function as a heat map;
-5. move the goal each time it is reached (the **moving target**) and look at the harder
-   `PointMaze_Medium-v3` as an open challenge.
-
-Everything runs on the CPU; the live training cell takes under a minute on a laptop.
-""")
-
-code(r"""
+# %%
 import contextlib
 import copy
 import io
@@ -108,29 +66,26 @@ plt.rcParams["figure.dpi"] = 80
 ENV_ID = "PointMaze_UMaze-v3"
 
 RESULTS = find_results_dir()  # results/ beside notebooks/
-""")
 
-# --------------------------------------------------------------------------------- the env
-md(r"""
-## 0. The task
+# %% [markdown]
+# ## 0. The task
+#
+# The agent is a ball (a MuJoCo point mass) in the U-shaped maze below. The action is a force
+# $(f_x, f_y) \in [-1, 1]^2$; the observation is a dictionary with the ball's position and
+# velocity (`observation`, 4 numbers), where it is (`achieved_goal`, 2 numbers) and where it
+# should be (`desired_goal`, 2 numbers). `minisac.envs.make_env` flattens it in that order,
+#
+# $$s = [\,x,\ y,\ v_x,\ v_y,\ \underbrace{x,\ y}_{\text{achieved}},\
+# \underbrace{g_x,\ g_y}_{\text{desired}}\,] \in \mathbb{R}^8 ,$$
+#
+# so the same networks as before apply, with the goal as part of the state. The reward is
+# **sparse**: $r = 1$ if the ball is within $0.45$ of the goal and $0$ otherwise, computed by the
+# environment's own `compute_reward(achieved, desired, info)`. With the default settings an
+# episode lasts 300 steps and does not stop at the goal (`continuing_task=True`): the ball
+# collects a reward for each step it stays there. An episode counts as a **success** if the ball
+# touched the goal at least once.
 
-The agent is a ball (a MuJoCo point mass) in the U-shaped maze below. The action is a force
-$(f_x, f_y) \in [-1, 1]^2$; the observation is a dictionary with the ball's position and
-velocity (`observation`, 4 numbers), where it is (`achieved_goal`, 2 numbers) and where it
-should be (`desired_goal`, 2 numbers). `minisac.envs.make_env` flattens it in that order,
-
-$$s = [\,x,\ y,\ v_x,\ v_y,\ \underbrace{x,\ y}_{\text{achieved}},\
-\underbrace{g_x,\ g_y}_{\text{desired}}\,] \in \mathbb{R}^8 ,$$
-
-so the same networks as before apply, with the goal as part of the state. The reward is
-**sparse**: $r = 1$ if the ball is within $0.45$ of the goal and $0$ otherwise, computed by the
-environment's own `compute_reward(achieved, desired, info)`. With the default settings an
-episode lasts 300 steps and does not stop at the goal (`continuing_task=True`): the ball
-collects a reward for each step it stays there. An episode counts as a **success** if the ball
-touched the goal at least once.
-""")
-
-code(r"""
+# %%
 env = make_env(ENV_ID)
 maze = env.unwrapped.maze
 obs, info = env.reset(seed=0)
@@ -140,30 +95,29 @@ print("maze map (1 = wall):")
 for row in maze.maze_map:
     print("   ", row)
 print("cell (row 1, col 1) centre:", maze.cell_rowcol_to_xy(np.array([1, 1])))
-""")
 
-# --------------------------------------------------------------------------------- assemble
-md(r"""
-## 1. One SAC update, from the pieces you built
 
-`minisac.sac.SAC` holds the networks: `actor` (a `GaussianActor`, notebook 01), `critic` (a
-`TwinQ`: two Q-networks evaluated as one batched module, shape `(2, B)`), `critic_target`
-(its Polyak copy, notebook 03), `log_alpha` and three Adam optimisers. One update is four
-steps, each a function from Stage 1 or 2:
+# %% [markdown]
+# ## 1. One SAC update, from the pieces you built
+#
+# `minisac.sac.SAC` holds the networks: `actor` (a `GaussianActor`, notebook 01), `critic` (a
+# `TwinQ`: two Q-networks evaluated as one batched module, shape `(2, B)`), `critic_target`
+# (its Polyak copy, notebook 03), `log_alpha` and three Adam optimisers. One update is four
+# steps, each a function from Stage 1 or 2:
+#
+# | step | minimise | function |
+# |---|---|---|
+# | critic target | $y = r + \gamma(1-d)\big[\min_i \bar Q_i(s', a') - \alpha\log\pi(a'\mid s')\big],\ a' \sim \pi(\cdot\mid s')$ | `soft_bellman_target` |
+# | critic | $\tfrac12\sum_i \operatorname{mean}_B (Q_i(s,a) - y)^2$ | `critic_loss` |
+# | actor | $\operatorname{mean}_B\big[\alpha \log\pi(\tilde a\mid s) - \min_i Q_i(s, \tilde a)\big],\ \tilde a = \tanh(\mu + \sigma\varepsilon)$ | `actor_loss` |
+# | temperature | $-\log\alpha\cdot\operatorname{mean}_B\big[\log\pi(\tilde a\mid s) + \bar{\mathcal H}\big]$ | `temperature_loss` |
+# | target | $\bar\theta \leftarrow (1-\tau)\,\bar\theta + \tau\,\theta$ | `polyak_update` |
+#
+# Here it is written out. The next cell checks that it does exactly what the package's
+# `SAC.update` does.
 
-| step | minimise | function |
-|---|---|---|
-| critic target | $y = r + \gamma(1-d)\big[\min_i \bar Q_i(s', a') - \alpha\log\pi(a'\mid s')\big],\ a' \sim \pi(\cdot\mid s')$ | `soft_bellman_target` |
-| critic | $\tfrac12\sum_i \operatorname{mean}_B (Q_i(s,a) - y)^2$ | `critic_loss` |
-| actor | $\operatorname{mean}_B\big[\alpha \log\pi(\tilde a\mid s) - \min_i Q_i(s, \tilde a)\big],\ \tilde a = \tanh(\mu + \sigma\varepsilon)$ | `actor_loss` |
-| temperature | $-\log\alpha\cdot\operatorname{mean}_B\big[\log\pi(\tilde a\mid s) + \bar{\mathcal H}\big]$ | `temperature_loss` |
-| target | $\bar\theta \leftarrow (1-\tau)\,\bar\theta + \tau\,\theta$ | `polyak_update` |
 
-Here it is written out. The next cell checks that it does exactly what the package's
-`SAC.update` does.
-""")
-
-code(r"""
+# %%
 def sac_update(agent: SAC, batch) -> None:
     # One SAC gradient step on batch (obs (B, 8), action (B, 2), reward (B,), next_obs, terminated).
     alpha = agent.log_alpha.detach().exp()  # α: a constant in the critic and actor losses
@@ -200,17 +154,17 @@ def sac_update(agent: SAC, batch) -> None:
 
     # 5. target critic: θ̄ ← (1 − τ) θ̄ + τ θ
     polyak_update(agent.critic_target, agent.critic, agent.config.tau)
-""")
 
-md(r"""
-**The check.** A batch needs a replay buffer with something in it: 600 transitions of random
-actions in the maze. Two identical agents (one a deep copy of the other, optimiser states
-included) take three updates on the same batch, each update starting from the same torch seed
-so that both draw the same noise $\varepsilon$: one agent with `sac_update`, the other with
-`SAC.update`. Every parameter must come out the same.
-""")
 
-code(r"""
+# %% [markdown]
+# **The check.** A batch needs a replay buffer with something in it: 600 transitions of random
+# actions in the maze. Two identical agents (one a deep copy of the other, optimiser states
+# included) take three updates on the same batch, each update starting from the same torch seed
+# so that both draw the same noise $\varepsilon$: one agent with `sac_update`, the other with
+# `SAC.update`. Every parameter must come out the same.
+
+
+# %%
 def random_transitions(env, n_steps, seed):
     # n_steps transitions of uniformly random actions, as (obs, action, reward, next_obs, term, trunc).
     rng = np.random.default_rng(seed)
@@ -250,25 +204,23 @@ assert all(torch.allclose(a, b, rtol=0, atol=1e-6) for a, b in pairs)
 print(f"{len(pairs)} parameter tensors compared after 3 updates")
 print("identical bit for bit:", all(torch.equal(a, b) for a, b in pairs))
 print("log alpha after 3 updates:", round(float(mine.log_alpha.detach()), 6))
-""")
 
-md(r"""
-That is the whole algorithm. Everything else in `minisac.train` is bookkeeping: act (random
-actions for the first `learning_starts` steps, then samples from $\pi$), store the transition,
-sample a batch, call the update once per environment step, evaluate now and then with the
-deterministic action $\tanh(\mu(s))$, and write CSV files and checkpoints.
-""")
 
-# --------------------------------------------------------------------------------- sparse
-md(r"""
-## 2. Why a sparse reward is hard
+# %% [markdown]
+# That is the whole algorithm. Everything else in `minisac.train` is bookkeeping: act (random
+# actions for the first `learning_starts` steps, then samples from $\pi$), store the transition,
+# sample a batch, call the update once per environment step, evaluate now and then with the
+# deterministic action $\tanh(\mu(s))$, and write CSV files and checkpoints.
 
-Before training anything: how often does a policy that knows nothing reach the goal? A random
-policy (uniform forces) for 20 episodes of 300 steps, each with its own seed, so its own start
-and goal:
-""")
+# %% [markdown]
+# ## 2. Why a sparse reward is hard
+#
+# Before training anything: how often does a policy that knows nothing reach the goal? A random
+# policy (uniform forces) for 20 episodes of 300 steps, each with its own seed, so its own start
+# and goal:
 
-code(r"""
+
+# %%
 def random_policy_episodes(env, episodes, seed):
     # Success (goal touched at least once) and rewarded steps of uniformly random episodes.
     rng = np.random.default_rng(seed)
@@ -290,46 +242,55 @@ def random_policy_episodes(env, episodes, seed):
 
 
 random_success, random_rewarded, start_distance = random_policy_episodes(env, 20, seed=1000)
-print(f"random policy: {random_success.sum()} of 20 episodes touch the goal "
-      f"(success rate {random_success.mean():.2f})")
-print(f"rewarded steps: {random_rewarded.sum()} of {20 * 300} "
-      f"({random_rewarded.sum() / (20 * 300):.2%})")
-print("mean start-to-goal distance (straight line): successful episodes",
-      round(float(start_distance[random_success].mean()), 2),
-      "| failed episodes", round(float(start_distance[~random_success].mean()), 2))
-""")
+print(
+    f"random policy: {random_success.sum()} of 20 episodes touch the goal "
+    f"(success rate {random_success.mean():.2f})"
+)
+print(
+    f"rewarded steps: {random_rewarded.sum()} of {20 * 300} "
+    f"({random_rewarded.sum() / (20 * 300):.2%})"
+)
+print(
+    "mean start-to-goal distance (straight line): successful episodes",
+    round(float(start_distance[random_success].mean()), 2),
+    "| failed episodes",
+    round(float(start_distance[~random_success].mean()), 2),
+)
 
-md(r"""
-Random play does touch the goal in some episodes: the ball drifts a fair way in 300 steps, and
-some goals are drawn not far from the start (the successful episodes started a little closer to
-their goals, on average). But fewer than 3 % of its transitions carry a reward. A critic trained on zeros
-learns $Q \approx 0$ everywhere (plus the entropy bonus, which is the same in every direction),
-and the actor then has no gradient that points anywhere in particular. Two things rescue
-learning:
+# %% [markdown]
+# Random play does touch the goal in some episodes: the ball drifts a fair way in 300 steps, and
+# some goals are drawn not far from the start (the successful episodes started a little closer to
+# their goals, on average). But fewer than 3 % of its transitions carry a reward. A critic trained on zeros
+# learns $Q \approx 0$ everywhere (plus the entropy bonus, which is the same in every direction),
+# and the actor then has no gradient that points anywhere in particular. Two things rescue
+# learning:
+#
+# * **The replay buffer keeps the rare successes.** An on-policy method sees a lucky
+#   transition once and throws it away; SAC stores it and samples it again and again, so each
+#   success is worth many gradient steps. The critic's bootstrapped target then spreads the value
+#   of the goal backwards, one transition at a time, to states that lead to it.
+# * **Hindsight experience replay** (Andrychowicz et al., 2017) makes successes out of failures.
+#   An episode that was meant to reach goal $g$ but ended somewhere else still shows perfectly
+#   well how to reach *where it went*. When a transition $(s_t, a_t, s_{t+1})$ is sampled, HER
+#   (the 'future' strategy, with probability $k/(k+1)$, $k = 4$) replaces its desired goal by the
+#   achieved goal $g'$ of a later state $s_{t'+1}$ of the same episode, $t' \ge t$, and recomputes
+#   the reward with the environment's own `compute_reward(achieved(s_{t+1}), g')`. Since the
+#   reward is a function of the state and the goal only, the relabelled transition is exactly as
+#   valid as a real one: it is what the environment would have returned had the goal been $g'$.
+#
+# The buffer below holds 6000 steps of random play, once without HER and once with it. Sampled
+# batches show what the critic would see:
 
-* **The replay buffer keeps the rare successes.** An on-policy method sees a lucky
-  transition once and throws it away; SAC stores it and samples it again and again, so each
-  success is worth many gradient steps. The critic's bootstrapped target then spreads the value
-  of the goal backwards, one transition at a time, to states that lead to it.
-* **Hindsight experience replay** (Andrychowicz et al., 2017) makes successes out of failures.
-  An episode that was meant to reach goal $g$ but ended somewhere else still shows perfectly
-  well how to reach *where it went*. When a transition $(s_t, a_t, s_{t+1})$ is sampled, HER
-  (the 'future' strategy, with probability $k/(k+1)$, $k = 4$) replaces its desired goal by the
-  achieved goal $g'$ of a later state $s_{t'+1}$ of the same episode, $t' \ge t$, and recomputes
-  the reward with the environment's own `compute_reward(achieved(s_{t+1}), g')`. Since the
-  reward is a function of the state and the goal only, the relabelled transition is exactly as
-  valid as a real one: it is what the environment would have returned had the goal been $g'$.
-
-The buffer below holds 6000 steps of random play, once without HER and once with it. Sampled
-batches show what the critic would see:
-""")
-
-code(r"""
+# %%
 transitions = random_transitions(env, 6000, seed=2000)
 plain = ReplayBuffer(6000, obs_dim=8, act_dim=2)
 her = ReplayBuffer(
-    6000, obs_dim=8, act_dim=2, goal_layout=env.goal_layout,
-    compute_reward=goal_reward_function(env), her_k=4,
+    6000,
+    obs_dim=8,
+    act_dim=2,
+    goal_layout=env.goal_layout,
+    compute_reward=goal_reward_function(env),
+    her_k=4,
 )
 for transition in transitions:
     plain.add(*transition)
@@ -338,40 +299,38 @@ for transition in transitions:
 rng = np.random.default_rng(0)
 plain_batch = plain.sample_arrays(4096, rng)
 her_batch = her.sample_arrays(4096, rng)
-print(f"fraction of sampled transitions with r = 1, without HER: {plain_batch['reward'].mean():.3f}")
+print(
+    f"fraction of sampled transitions with r = 1, without HER: {plain_batch['reward'].mean():.3f}"
+)
 print(f"fraction of sampled transitions with r = 1, with HER:    {her_batch['reward'].mean():.3f}")
 changed = np.any(her_batch["obs"][:, 6:8] != her_batch["next_obs"][:, 6:8], axis=1)
 assert not changed.any()  # a relabelled goal is written into s and s' alike
 assert her_batch["reward"].mean() > 5 * plain_batch["reward"].mean()
-""")
 
-md(r"""
-With HER a sizeable fraction of every batch carries a reward, from the very first episode,
-whatever the policy. The critic learns a value that depends on the goal (how far, and which
-way round the wall), and once the policy can reach *some* goals it soon reaches the real ones.
-""")
+# %% [markdown]
+# With HER a sizeable fraction of every batch carries a reward, from the very first episode,
+# whatever the policy. The critic learns a value that depends on the goal (how far, and which
+# way round the wall), and once the policy can reach *some* goals it soon reaches the real ones.
 
-# --------------------------------------------------------------------------------- live
-md(r"""
-## 3. Training live
+# %% [markdown]
+# ## 3. Training live
+#
+# `minisac.train.train` runs the loop above. The live budget is small so that the notebook runs
+# in a few minutes on a laptop CPU: **6000 environment steps** (20 episodes), the first 1000
+# with random actions, then one update per step; every 1000 steps, 10 evaluation episodes with
+# the deterministic action $\tanh(\mu(s))$ on evaluation seeds the training never uses. To keep
+# it short, the networks are narrower than the paper's (two hidden layers of 64 units instead of
+# 256); everything else is the SAC default (batch 256, $\gamma = 0.99$, $\tau = 0.005$,
+# learning rates $3\cdot10^{-4}$, automatic $\alpha$ with target entropy $-2$), with HER
+# ($k = 4$). Training is seeded and single-threaded, so the same machine gives the same numbers
+# every time.
+#
+# The same run from a terminal:
+#
+#     python -m minisac train --env PointMaze_UMaze-v3 --her --steps 6000 --seed 0 \
+#         --learning-starts 1000 --hidden 64 64 --eval-every 1000 --eval-episodes 10 --out runs/live
 
-`minisac.train.train` runs the loop above. The live budget is small so that the notebook runs
-in a few minutes on a laptop CPU: **6000 environment steps** (20 episodes), the first 1000
-with random actions, then one update per step; every 1000 steps, 10 evaluation episodes with
-the deterministic action $\tanh(\mu(s))$ on evaluation seeds the training never uses. To keep
-it short, the networks are narrower than the paper's (two hidden layers of 64 units instead of
-256); everything else is the SAC default (batch 256, $\gamma = 0.99$, $\tau = 0.005$,
-learning rates $3\cdot10^{-4}$, automatic $\alpha$ with target entropy $-2$), with HER
-($k = 4$). Training is seeded and single-threaded, so the same machine gives the same numbers
-every time.
-
-The same run from a terminal:
-
-    python -m minisac train --env PointMaze_UMaze-v3 --her --steps 6000 --seed 0 \
-        --learning-starts 1000 --hidden 64 64 --eval-every 1000 --eval-episodes 10 --out runs/live
-""")
-
-code(r"""
+# %%
 LIVE_STEPS = 6000
 live_dir = Path(tempfile.mkdtemp(prefix="minisac_live_"))
 live_config = TrainConfig(
@@ -396,27 +355,29 @@ for step, success, ret in zip(
 ):
     print(f"{int(step):5d}  {success:12.2f}  {ret:11.1f}")
 print("final temperature α:", round(float(live_progress["alpha"][-1]), 4))
-""")
 
-code(r"""
+# %%
 assert live_eval["success_rate"][-1] >= live_eval["success_rate"][0] + 0.2, live_eval
 assert live_eval["success_rate"][-1] > random_success.mean()
-""")
 
-md(r"""
-The first evaluation, at step 1000, is of the untrained actor (the first 1000 steps are random
-play), and it scores about what random play does. The success rate then climbs well above that
-within a few thousand steps, though not smoothly: 10 evaluation episodes give a noisy estimate. A
-6000-step run is not the end of the story, though: the shipped run with the paper's network
-size, trained for 30 000 steps, is shown alongside (its evaluations use 20 episodes).
-""")
+# %% [markdown]
+# The first evaluation, at step 1000, is of the untrained actor (the first 1000 steps are random
+# play), and it scores about what random play does. The success rate then climbs well above that
+# within a few thousand steps, though not smoothly: 10 evaluation episodes give a noisy estimate. A
+# 6000-step run is not the end of the story, though: the shipped run with the paper's network
+# size, trained for 30 000 steps, is shown alongside (its evaluations use 20 episodes).
 
-code(r"""
+# %%
 shipped_s0 = read_csv(RESULTS / "pointmaze_umaze_her_s0" / "eval.csv")
 fig, ax = plt.subplots(1, 2, figsize=(11, 3.6))
 ax[0].plot(live_eval["step"], live_eval["success_rate"], "o-", label="live run (64×64, 6k steps)")
-ax[0].plot(shipped_s0["step"], shipped_s0["success_rate"], "s-", ms=4,
-           label="shipped run (256×256, seed 0)")
+ax[0].plot(
+    shipped_s0["step"],
+    shipped_s0["success_rate"],
+    "s-",
+    ms=4,
+    label="shipped run (256×256, seed 0)",
+)
 ax[0].axhline(random_success.mean(), color="grey", ls="--", label="random policy")
 ax[0].set_xlabel("environment step")
 ax[0].set_ylabel("evaluation success rate")
@@ -433,21 +394,19 @@ for a in ax:
     a.grid(alpha=0.3)
 fig.tight_layout()
 plt.show()
-""")
 
-# --------------------------------------------------------------------------------- her vs not
-md(r"""
-## 4. With and without HER, over seeds
+# %% [markdown]
+# ## 4. With and without HER, over seeds
+#
+# One run is an anecdote. The shipped runs under `results/` repeat the 30 000-step training
+# (paper-size networks, 20 evaluation episodes every 2500 steps) over several seeds, with HER
+# and without it; each folder has its `COMMAND.txt`. The plot shows the mean success rate over
+# seeds with a band from the worst to the best seed.
 
-One run is an anecdote. The shipped runs under `results/` repeat the 30 000-step training
-(paper-size networks, 20 evaluation episodes every 2500 steps) over several seeds, with HER
-and without it; each folder has its `COMMAND.txt`. The plot shows the mean success rate over
-seeds with a band from the worst to the best seed.
-""")
+# %%
+HER_RUNS = ["pointmaze_umaze_her_s0", "pointmaze_umaze_her_s1", "pointmaze_umaze_her_s2"]
+SAC_RUNS = ["pointmaze_umaze_sac_s0", "pointmaze_umaze_sac_s1", "pointmaze_umaze_sac_s2"]  # no HER
 
-code(
-    f"HER_RUNS = {HER_RUNS!r}\nSAC_RUNS = {SAC_RUNS!r}  # no HER\n"
-    + r"""
 
 def success_curves(names):
     # Evaluation steps (T,) and success rates (n_seeds, T) of finished shipped runs.
@@ -465,11 +424,21 @@ for names, label, colour in [(HER_RUNS, "SAC + HER", "C0"), (SAC_RUNS, "SAC, no 
         print(f"{label}: no finished shipped runs yet")
         continue
     steps, success = success_curves(names)
-    ax.plot(steps, success.mean(0), "o-", ms=3, color=colour,
-            label=f"{label} (mean of {len(names)} seed{'s' * (len(names) > 1)})")
+    ax.plot(
+        steps,
+        success.mean(0),
+        "o-",
+        ms=3,
+        color=colour,
+        label=f"{label} (mean of {len(names)} seed{'s' * (len(names) > 1)})",
+    )
     ax.fill_between(steps, success.min(0), success.max(0), color=colour, alpha=0.2)
-    print(f"{label}: {len(names)} seed(s); success at {int(steps[-1])} steps per seed:",
-          np.round(success[:, -1], 2), "| mean", round(float(success[:, -1].mean()), 2))
+    print(
+        f"{label}: {len(names)} seed(s); success at {int(steps[-1])} steps per seed:",
+        np.round(success[:, -1], 2),
+        "| mean",
+        round(float(success[:, -1].mean()), 2),
+    )
     halfway = int(np.argmin(np.abs(steps - 10_000)))
     print(f"    at {int(steps[halfway])} steps: mean {success[:, halfway].mean():.2f}")
 ax.axhline(random_success.mean(), color="grey", ls="--", label="random policy")
@@ -480,51 +449,43 @@ ax.grid(alpha=0.3)
 ax.legend(fontsize=8)
 ax.set_title("PointMaze_UMaze-v3 (sparse): band = min to max over seeds")
 plt.show()
-"""
+
+# %% [markdown]
+# The comparison is between identical settings except for the relabelling. Read it with the
+# number of seeds in mind: a band over a handful of seeds shows the spread, not a confidence
+# interval.
+
+# %% [markdown]
+# ## 5. See the policy
+#
+# From here on, the agent is the shipped HER run of seed 0 (`results/pointmaze_umaze_her_s0`,
+# 30 000 steps). `load_agent` restores it from its checkpoint.
+
+# %%
+agent, agent_config = load_agent(RESULTS / "pointmaze_umaze_her_s0")
+print(
+    agent_config.env_id,
+    "| steps:",
+    agent_config.steps,
+    "| HER:",
+    agent_config.her,
+    "| hidden:",
+    agent.config.hidden,
+    "| α:",
+    round(float(agent.alpha), 5),
 )
 
-if SAC_RUNS:
-    md(r"""
-The comparison is between identical settings except for the relabelling. Read it with the
-number of seeds in mind: a band over a handful of seeds shows the spread, not a confidence
-interval.
-""")
-else:
-    md(r"""
-**Not shipped yet:** the runs without HER (`results/pointmaze_umaze_sac_s{0,1,2}`) had not
-finished when this notebook was executed, so only the HER curve is shown. To produce them:
 
-    for s in 0 1 2; do python -m minisac train --env PointMaze_UMaze-v3 --steps 30000 --seed $s \
-        --learning-starts 1000 --eval-every 2500 --eval-episodes 20 \
-        --out results/pointmaze_umaze_sac_s$s --no-progress; done
+# %% [markdown]
+# ### Frames of one episode
+#
+# One evaluation episode (deterministic actions), rendered offscreen with MuJoCo's EGL backend.
+# The red sphere is the goal, the green ball is the agent. This episode starts at the top-left
+# end of the U with the goal in the bottom arm, so the ball has to go all the way round. Frames
+# are taken until the ball has been at the goal for 15 steps.
 
-then re-run `tools/make_nb04.py` and re-execute this notebook.
-""")
 
-# --------------------------------------------------------------------------------- see it
-md(r"""
-## 5. See the policy
-
-From here on, the agent is the shipped HER run of seed 0 (`results/pointmaze_umaze_her_s0`,
-30 000 steps). `load_agent` restores it from its checkpoint.
-""")
-
-code(r"""
-agent, agent_config = load_agent(RESULTS / "pointmaze_umaze_her_s0")
-print(agent_config.env_id, "| steps:", agent_config.steps, "| HER:", agent_config.her,
-      "| hidden:", agent.config.hidden, "| α:", round(float(agent.alpha), 5))
-""")
-
-md(r"""
-### Frames of one episode
-
-One evaluation episode (deterministic actions), rendered offscreen with MuJoCo's EGL backend.
-The red sphere is the goal, the green ball is the agent. This episode starts at the top-left
-end of the U with the goal in the bottom arm, so the ball has to go all the way round. Frames
-are taken until the ball has been at the goal for 15 steps.
-""")
-
-code(r"""
+# %%
 def record_episode(agent, seed, size=200, max_steps=300, linger=15):
     # Frames (T, size, size, 3) of a deterministic episode, up to `linger` steps past success.
     render_env = make_env(ENV_ID, render_mode="rgb_array", width=size, height=size)
@@ -555,40 +516,33 @@ for a, t in zip(ax, picks, strict=True):
 fig.suptitle("trained SAC + HER agent, one evaluation episode")
 fig.tight_layout()
 plt.show()
-""")
 
-md(r"""
-The same episode as a small animated GIF (every second frame, 100 × 100 pixels). It plays in
-JupyterLab; the assert below keeps it small.
-""")
+# %% [markdown]
+# The same episode as a small animated GIF (every second frame, 100 × 100 pixels). It plays in
+# JupyterLab; the assert below keeps it small.
 
-code(
-    r"""
+# %%
+# NBVAL_IGNORE_OUTPUT
 small = frames[::2, ::2, ::2]  # (T/2, 100, 100, 3): halve time and resolution
 gif = io.BytesIO()
 imageio.mimsave(gif, list(small), format="GIF", duration=40, loop=0)
 display(Image(data=gif.getvalue(), format="gif"))
-""",
-    ignore_output=True,
-)
 
-code(r"""
+# %%
 assert len(gif.getvalue()) < 300_000
 print("GIF frames:", len(small), "| under 300 KB:", len(gif.getvalue()) < 300_000)
-""")
 
-md(r"""
-### The policy as a vector field
+# %% [markdown]
+# ### The policy as a vector field
+#
+# Fix a goal $g$ and ask the actor what it would do at every position of the maze with the ball
+# at rest: the flat observation is $[x, y, 0, 0, x, y, g_x, g_y]$ and the action is the
+# deterministic $\tanh(\mu(s))$. Free cells come from the environment's own maze map; the
+# position of cell $(i, j)$ is `maze.cell_rowcol_to_xy`. The goal is the centre of the bottom-left
+# cell, so a ball in the top-left cell, right next to it but behind the wall, has to go the long
+# way round the U.
 
-Fix a goal $g$ and ask the actor what it would do at every position of the maze with the ball
-at rest: the flat observation is $[x, y, 0, 0, x, y, g_x, g_y]$ and the action is the
-deterministic $\tanh(\mu(s))$. Free cells come from the environment's own maze map; the
-position of cell $(i, j)$ is `maze.cell_rowcol_to_xy`. The goal is the centre of the bottom-left
-cell, so a ball in the top-left cell, right next to it but behind the wall, has to go the long
-way round the U.
-""")
-
-code(r"""
+# %%
 GOAL = maze.cell_rowcol_to_xy(np.array([3, 1]))  # centre of the bottom-left cell
 scale = maze.maze_size_scaling
 free_cells = [(i, j) for i, row in enumerate(maze.maze_map) for j, c in enumerate(row) if c == 0]
@@ -609,9 +563,9 @@ def grid_in_free_cells(per_cell):
 def observations_at(xy, goal):
     # Flat observations (N, 8) [x, y, vx=0, vy=0, achieved=(x, y), desired=goal].
     n = len(xy)
-    return np.concatenate(
-        [xy, np.zeros((n, 2)), xy, np.tile(goal, (n, 1))], axis=1
-    ).astype(np.float32)
+    return np.concatenate([xy, np.zeros((n, 2)), xy, np.tile(goal, (n, 1))], axis=1).astype(
+        np.float32
+    )
 
 
 def draw_walls(ax):
@@ -619,8 +573,9 @@ def draw_walls(ax):
         for j, c in enumerate(row):
             if c == 1:
                 x, y = maze.cell_rowcol_to_xy(np.array([i, j]))
-                ax.add_patch(plt.Rectangle((x - scale / 2, y - scale / 2), scale, scale,
-                                           color="0.35"))
+                ax.add_patch(
+                    plt.Rectangle((x - scale / 2, y - scale / 2), scale, scale, color="0.35")
+                )
     half_w, half_h = maze.x_map_center, maze.y_map_center
     ax.set_xlim(-half_w, half_w)
     ax.set_ylim(-half_h, half_h)
@@ -640,33 +595,36 @@ ax.set_title("deterministic action tanh(μ(s)) at rest, fixed goal")
 plt.show()
 
 to_goal = GOAL[None] - xy
-cosine = (actions * to_goal).sum(1) / (np.linalg.norm(actions, axis=1) * np.linalg.norm(to_goal, axis=1) + 1e-9)
+cosine = (actions * to_goal).sum(1) / (
+    np.linalg.norm(actions, axis=1) * np.linalg.norm(to_goal, axis=1) + 1e-9
+)
 top_left = (xy[:, 1] > 0.5) & (xy[:, 0] < -0.5)
 print("cells: free", len(free_cells), "| arrows", len(xy))
 print("mean |action|:", round(float(np.linalg.norm(actions, axis=1).mean()), 2))
-print(f"top-left cell: {int((actions[top_left, 0] > 0).sum())} of {int(top_left.sum())} arrows "
-      "point right, the long way round (straight at the goal would be down, into the wall)")
-""")
+print(
+    f"top-left cell: {int((actions[top_left, 0] > 0).sum())} of {int(top_left.sum())} arrows "
+    "point right, the long way round (straight at the goal would be down, into the wall)"
+)
 
-md(r"""
-The arrows follow the corridor: in the bottom arm they point at the goal, at the bend they turn
-the corner, and in the top arm they point away from the goal (which is just behind the wall)
-towards the open end of the U. Most actions are near the corners of $[-1, 1]^2$: after 30 000
-steps the temperature has fallen to about 0.01 and the policy pushes at full force.
-""")
 
-md(r"""
-### The learned value over the maze
+# %% [markdown]
+# The arrows follow the corridor: in the bottom arm they point at the goal, at the bend they turn
+# the corner, and in the top arm they point away from the goal (which is just behind the wall)
+# towards the open end of the U. Most actions are near the corners of $[-1, 1]^2$: after 30 000
+# steps the temperature has fallen to about 0.01 and the policy pushes at full force.
 
-The soft state value for the same goal, from the critic,
-$V(s) = \mathbb E_{a\sim\pi(\cdot\mid s)}\big[\min_i Q_i(s, a) - \alpha\log\pi(a\mid s)\big]$,
-estimated with 16 sampled actions per position (seeded), again with the ball at rest.
-With $\gamma = 0.99$ and a reward of 1 per step at the goal, a state from which the goal is
-reached in $n$ steps and then held has $V \approx \gamma^n/(1-\gamma)$: at most 100, and
-smaller the longer the way.
-""")
+# %% [markdown]
+# ### The learned value over the maze
+#
+# The soft state value for the same goal, from the critic,
+# $V(s) = \mathbb E_{a\sim\pi(\cdot\mid s)}\big[\min_i Q_i(s, a) - \alpha\log\pi(a\mid s)\big]$,
+# estimated with 16 sampled actions per position (seeded), again with the ball at rest.
+# With $\gamma = 0.99$ and a reward of 1 per step at the goal, a state from which the goal is
+# reached in $n$ steps and then held has $V \approx \gamma^n/(1-\gamma)$: at most 100, and
+# smaller the longer the way.
 
-code(r"""
+
+# %%
 def soft_value(agent, obs, n_samples=16, seed=0):
     # V(s) ≈ mean over a ~ π(·|s) of [min_i Q_i(s, a) − α log π(a|s)], shape (N,).
     torch.manual_seed(seed)
@@ -697,27 +655,23 @@ def mean_value_in_cell(i, j):
 print("mean V per free cell, along the U from the goal cell to the far end:")
 order = [(3, 1), (3, 2), (3, 3), (2, 3), (1, 3), (1, 2), (1, 1)]
 print("   ", "  ".join(f"{cell}: {mean_value_in_cell(*cell):5.1f}" for cell in order))
-""")
 
-md(r"""
-The value falls off along the corridor of the U, not with the straight-line distance: the
-top-left cell, a wall's width from the goal, is among the least valuable places, because the
-way from there is the longest. Nobody told the critic about walls; it learned them from
-transitions, relabelled goals and bootstrapping.
-""")
+# %% [markdown]
+# The value falls off along the corridor of the U, not with the straight-line distance: the
+# top-left cell, a wall's width from the goal, is among the least valuable places, because the
+# way from there is the longest. Nobody told the critic about walls; it learned them from
+# transitions, relabelled goals and bootstrapping.
 
-# --------------------------------------------------------------------------------- moving target
-md(r"""
-## 6. The moving target
+# %% [markdown]
+# ## 6. The moving target
+#
+# With `continuing_task=True, reset_target=True` the environment draws a new goal each time the
+# ball reaches the current one, and the episode goes on. The trained agent was never trained
+# this way, but a goal-conditioned policy does not care: the goal is part of its input. Below it
+# runs for 1000 steps in one episode; a goal counts as reached when the desired goal in the
+# observation jumps.
 
-With `continuing_task=True, reset_target=True` the environment draws a new goal each time the
-ball reaches the current one, and the episode goes on. The trained agent was never trained
-this way, but a goal-conditioned policy does not care: the goal is part of its input. Below it
-runs for 1000 steps in one episode; a goal counts as reached when the desired goal in the
-observation jumps.
-""")
-
-code(r"""
+# %%
 moving_env = make_env(ENV_ID, continuing_task=True, reset_target=True, max_episode_steps=1000)
 bounds = ActionBounds.from_space(moving_env.action_space)
 obs, _ = moving_env.reset(seed=7)
@@ -735,40 +689,49 @@ while not done:
     steps_taken += 1
     done = terminated or truncated
 moving_env.close()
-print(f"{goals_reached} goals reached in {steps_taken} steps "
-      f"({steps_taken / max(goals_reached, 1):.0f} steps per goal on average)")
+print(
+    f"{goals_reached} goals reached in {steps_taken} steps "
+    f"({steps_taken / max(goals_reached, 1):.0f} steps per goal on average)"
+)
 assert goals_reached > 0
 
 path, goals = np.array(path), np.array(goals)
 fig, ax = plt.subplots(figsize=(5, 5))
 draw_walls(ax)
 ax.plot(path[:, 0], path[:, 1], color="C0", lw=1, alpha=0.8, label="ball")
-ax.scatter(goals[:, 0], goals[:, 1], c=np.arange(len(goals)), cmap="autumn", s=90,
-           marker="*", edgecolor="k", zorder=3, label="goals in order (red → yellow)")
+ax.scatter(
+    goals[:, 0],
+    goals[:, 1],
+    c=np.arange(len(goals)),
+    cmap="autumn",
+    s=90,
+    marker="*",
+    edgecolor="k",
+    zorder=3,
+    label="goals in order (red → yellow)",
+)
 ax.legend(loc="upper right", fontsize=8)
 ax.set_title(f"moving target: {goals_reached} goals in {steps_taken} steps")
 plt.show()
-""")
 
-# --------------------------------------------------------------------------------- medium
-md(r"""
-## 7. Open challenge: a harder maze
+# %% [markdown]
+# ## 7. Open challenge: a harder maze
+#
+# `PointMaze_Medium-v3` is an 8 × 8 maze with many corridors and dead ends: start and goal can
+# be far apart, and a random policy almost never connects them.
 
-`PointMaze_Medium-v3` is an 8 × 8 maze with many corridors and dead ends: start and goal can
-be far apart, and a random policy almost never connects them.
-""")
+# %%
+MEDIUM_RUNS = ["pointmaze_medium_her_s0"]
 
-if MEDIUM_RUNS:
-    code(
-        f"MEDIUM_RUNS = {MEDIUM_RUNS!r}\n"
-        + r"""
 print(open(RESULTS / MEDIUM_RUNS[0] / "COMMAND.txt").read().splitlines()[0])
 fig, ax = plt.subplots(figsize=(7, 3.6))
 for name in MEDIUM_RUNS:
     e = read_csv(RESULTS / name / "eval.csv")
     ax.plot(e["step"], e["success_rate"], "o-", ms=3, label=name)
-    print(f"{name}: final success rate {e['success_rate'][-1]:.2f} at {int(e['step'][-1])} steps;"
-          f" best {e['success_rate'].max():.2f}")
+    print(
+        f"{name}: final success rate {e['success_rate'][-1]:.2f} at {int(e['step'][-1])} steps;"
+        f" best {e['success_rate'].max():.2f}"
+    )
 ax.set_xlabel("environment step")
 ax.set_ylabel("evaluation success rate")
 ax.set_ylim(-0.05, 1.05)
@@ -776,34 +739,16 @@ ax.grid(alpha=0.3)
 ax.legend(fontsize=8)
 ax.set_title(f"PointMaze_Medium-v3 with HER ({len(MEDIUM_RUNS)} seed)")
 plt.show()
-"""
-    )
-    md(r"""
-That is an honest single-seed figure. Ways to improve it are open: more steps, more updates
-per environment step, a larger $k$ for HER, a different target entropy. Try one and compare
-it on several seeds.
-""")
-else:
-    md(r"""
-**Not shipped yet:** the HER run on `PointMaze_Medium-v3` had not finished when this notebook
-was executed. The command that produces it:
 
-    python -m minisac train --env PointMaze_Medium-v3 --her --steps 50000 --seed 0 \
-        --learning-starts 1000 --eval-every 5000 --eval-episodes 20 \
-        --out results/pointmaze_medium_her_s0 --no-progress
+# %% [markdown]
+# That is an honest single-seed figure. Ways to improve it are open: more steps, more updates
+# per environment step, a larger $k$ for HER, a different target entropy. Try one and compare
+# it on several seeds.
 
-On this 2-core machine that takes hours, not minutes. Once it exists, re-run
-`tools/make_nb04.py` and re-execute the notebook to show its success curve here. Ways to
-improve on it are open: more updates per environment step, a larger $k$ for HER, a different
-target entropy; compare them on several seeds.
-""")
+# %% [markdown]
+# ## 8. Quiz
 
-# --------------------------------------------------------------------------------- quiz
-md(r"""
-## 8. Quiz
-""")
-
-code(r"""
+# %%
 quiz = Quiz(
     [
         Question(
@@ -899,17 +844,10 @@ quiz = Quiz(
     title="Notebook 04: SAC on a sparse maze",
 )
 quiz.show()
-""")
 
-md(r"""
-The feedback a student would see for option D of question 1, and option B of question 2:
-""")
+# %% [markdown]
+# The feedback a student would see for option D of question 1, and option B of question 2:
 
-code(r"""
+# %%
 print(quiz.check(0, 3))
 print(quiz.check(1, 1))
-""")
-
-out = ROOT / "notebooks" / "04_sac_pointmaze.ipynb"
-write_notebook(cells, out)
-print("wrote", out, "| HER runs:", HER_RUNS, "| no-HER runs:", SAC_RUNS, "| medium:", MEDIUM_RUNS)

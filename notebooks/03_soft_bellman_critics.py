@@ -1,50 +1,40 @@
-"""Writes notebooks/03_soft_bellman_critics.ipynb (from exact tables to neural soft critics).
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
 
-Run from the repository root, then execute the notebook in place:
+# %% [markdown]
+# # 03 · Soft Bellman critics: from tables to function approximation
+#
+# Notebook 02 computed soft values exactly: it knew the transition tensor $P$ and solved linear
+# systems. SAC knows neither. It sees **sampled transitions** $(s, a, r, s')$ from a replay
+# buffer, stores $Q$ in a **neural network**, and regresses that network on a target that is
+# computed from (a slowly moving copy of) the network itself. Each of these changes can go wrong
+# in its own way.
+#
+# This notebook makes the changes one at a time on a small random MDP, where the exact answer is
+# still one call to the oracle `minisac.tabular` away, so every claim ends in an `assert`:
+#
+# 1. a neural **critic** trained from samples for a *fixed* policy converges to the exact soft
+#    $Q^\pi$;
+# 2. **target networks**: Polyak averaging with $\tau = 1$ (no target network), $0.005$ and
+#    $0.0005$, trading speed for stability;
+# 3. **overestimation**: maximising over noisy estimates inflates values, and bootstrapping
+#    compounds it; the clipped double-Q minimum counters it;
+# 4. the **actor** loss, minimised by gradient steps, lands on the Boltzmann policy
+#    `soft_policy_improvement` of the critic;
+# 5. the **temperature** loss drives the policy's entropy to its target;
+# 6. **critic and actor together**, interleaved as in SAC, reach the soft-optimal policy of
+#    `soft_policy_iteration`.
+#
+# All the learning rules come from `minisac.losses` and all networks from `minisac.nets`; the
+# exercise sheet `exercises/03_soft_bellman_critics_exercises.ipynb` has you write the five losses
+# yourself.
 
-    .venv/bin/python tools/make_nb03.py
-    .venv/bin/jupyter nbconvert --to notebook --execute --inplace notebooks/03_soft_bellman_critics.ipynb
-"""
-
-from pathlib import Path
-
-from nbgen import Cells, write_notebook
-
-cells = Cells()
-md, code = cells.md, cells.code
-
-
-# --------------------------------------------------------------------------------- intro
-md(r"""
-# 03 · Soft Bellman critics: from tables to function approximation
-
-Notebook 02 computed soft values exactly: it knew the transition tensor $P$ and solved linear
-systems. SAC knows neither. It sees **sampled transitions** $(s, a, r, s')$ from a replay
-buffer, stores $Q$ in a **neural network**, and regresses that network on a target that is
-computed from (a slowly moving copy of) the network itself. Each of these changes can go wrong
-in its own way.
-
-This notebook makes the changes one at a time on a small random MDP, where the exact answer is
-still one call to the oracle `minisac.tabular` away, so every claim ends in an `assert`:
-
-1. a neural **critic** trained from samples for a *fixed* policy converges to the exact soft
-   $Q^\pi$;
-2. **target networks**: Polyak averaging with $\tau = 1$ (no target network), $0.005$ and
-   $0.0005$, trading speed for stability;
-3. **overestimation**: maximising over noisy estimates inflates values, and bootstrapping
-   compounds it; the clipped double-Q minimum counters it;
-4. the **actor** loss, minimised by gradient steps, lands on the Boltzmann policy
-   `soft_policy_improvement` of the critic;
-5. the **temperature** loss drives the policy's entropy to its target;
-6. **critic and actor together**, interleaved as in SAC, reach the soft-optimal policy of
-   `soft_policy_iteration`.
-
-All the learning rules come from `minisac.losses` and all networks from `minisac.nets`; the
-exercise sheet `exercises/03_soft_bellman_critics_exercises.ipynb` has you write the five losses
-yourself.
-""")
-
-code(r"""
+# %%
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
@@ -71,23 +61,21 @@ plt.rcParams["figure.dpi"] = 80
 def tidy(x, digits=3):
     # Round for printing; adding 0.0 turns a rounded -0.0 into 0.0 so that printouts are stable.
     return np.round(x, digits) + 0.0
-""")
 
-# --------------------------------------------------------------------------------- setup
-md(r"""
-## 0. The MDP, the policy and the exact answer
 
-A random MDP with $S = 8$ states and $A = 3$ actions (Dirichlet transition rows, Gaussian
-rewards), discount $\gamma = 0.9$ and temperature $\alpha = 0.5$. The policy $\pi$ we evaluate
-is a fixed random one. Its exact soft action values come from one linear solve,
+# %% [markdown]
+# ## 0. The MDP, the policy and the exact answer
+#
+# A random MDP with $S = 8$ states and $A = 3$ actions (Dirichlet transition rows, Gaussian
+# rewards), discount $\gamma = 0.9$ and temperature $\alpha = 0.5$. The policy $\pi$ we evaluate
+# is a fixed random one. Its exact soft action values come from one linear solve,
+#
+# $$Q^\pi(s,a) = R(s,a) + \gamma \sum_{s'} P(s'\mid s,a)\, V^\pi(s'), \qquad
+# V^\pi(s) = \sum_a \pi(a\mid s)\big[Q^\pi(s,a) - \alpha\log\pi(a\mid s)\big],$$
+#
+# the SAC convention of the course: the entropy of the current step is not inside $Q$.
 
-$$Q^\pi(s,a) = R(s,a) + \gamma \sum_{s'} P(s'\mid s,a)\, V^\pi(s'), \qquad
-V^\pi(s) = \sum_a \pi(a\mid s)\big[Q^\pi(s,a) - \alpha\log\pi(a\mid s)\big],$$
-
-the SAC convention of the course: the entropy of the current step is not inside $Q$.
-""")
-
-code(r"""
+# %%
 N_STATES, N_ACTIONS, GAMMA, ALPHA = 8, 3, 0.9, 0.5
 mdp = random_mdp(N_STATES, N_ACTIONS, gamma=GAMMA, seed=3)
 pi_fixed = np.random.default_rng(0).dirichlet(np.ones(N_ACTIONS), size=N_STATES)  # (S, A)
@@ -97,19 +85,17 @@ print("pi (rows: states):")
 print(tidy(pi_fixed))
 print("exact soft Q^pi:")
 print(tidy(Q_exact))
-""")
 
-md(r"""
-**Features and data.** The critic sees a state as a one-hot vector of length $S$. The data are
-transitions drawn the way a replay buffer full of exploratory data would supply them: $s$ and
-$a$ uniform, $s' \sim P(\cdot\mid s, a)$, $r = R(s, a)$. No state is terminal in this MDP, so
-`terminated` is always $0$ (the exercises deal with terminal and truncated transitions). Every
-call draws a fresh batch, as if the buffer were infinite; this keeps the comparison with the
-exact $Q^\pi$ clean (a finite buffer converges to the $Q$ of its empirical transition
-frequencies instead).
-""")
+# %% [markdown]
+# **Features and data.** The critic sees a state as a one-hot vector of length $S$. The data are
+# transitions drawn the way a replay buffer full of exploratory data would supply them: $s$ and
+# $a$ uniform, $s' \sim P(\cdot\mid s, a)$, $r = R(s, a)$. No state is terminal in this MDP, so
+# `terminated` is always $0$ (the exercises deal with terminal and truncated transitions). Every
+# call draws a fresh batch, as if the buffer were infinite; this keeps the comparison with the
+# exact $Q^\pi$ clean (a finite buffer converges to the $Q$ of its empirical transition
+# frequencies instead).
 
-code(r"""
+# %%
 ONE_HOT = torch.eye(N_STATES)  # (S, S): row s is the feature vector of state s
 P_CUMULATIVE = mdp.P.cumsum(axis=-1)  # (S, A, S) for inverse-CDF sampling of s'
 R_TABLE = torch.tensor(mdp.R, dtype=torch.float32)  # (S, A)
@@ -151,32 +137,31 @@ def max_error(critic, Q_true):
 
 batch = sample_transitions(mdp, 4, np.random.default_rng(0))
 print({key: tuple(value.shape) for key, value in batch.items()})
-""")
 
-# --------------------------------------------------------------------------------- critic
-md(r"""
-## 1. A neural critic for a fixed policy
 
-The critic is `DiscreteTwinQ`: two independent MLPs (one hidden layer of 64 ReLU units here)
-evaluated as one batched module, each with one output per action, so $Q_i(s, \cdot)$ for all
-three actions comes out of one forward pass with shape `(2, B, 3)`. With discrete actions, the
-expectation over the next action is an exact sum, and the target of `soft_bellman_target` is
+# %% [markdown]
+# ## 1. A neural critic for a fixed policy
+#
+# The critic is `DiscreteTwinQ`: two independent MLPs (one hidden layer of 64 ReLU units here)
+# evaluated as one batched module, each with one output per action, so $Q_i(s, \cdot)$ for all
+# three actions comes out of one forward pass with shape `(2, B, 3)`. With discrete actions, the
+# expectation over the next action is an exact sum, and the target of `soft_bellman_target` is
+#
+# $$y = r + \gamma\,(1 - d)\sum_{a'} \pi(a'\mid s')\Big[\min_{i=1,2} \bar Q_i(s', a')
+# - \alpha \log \pi(a'\mid s')\Big],$$
+#
+# where $\bar Q_i$ are the **target critics**, a Polyak average of the online ones (section 2),
+# and $d$ is the termination flag. The critic loss (`critic_loss`) is the halved squared error
+# summed over the two critics,
+#
+# $$\mathcal{L}_Q = \tfrac12 \sum_i \operatorname{mean}_B \big(Q_i(s, a) - y\big)^2 .$$
+#
+# The target is computed under `torch.no_grad()`: it is a regression target, not something to
+# be moved towards the prediction. One training step is: sample, compute $y$, one Adam step on
+# $\mathcal{L}_Q$, one Polyak step of the target critics.
 
-$$y = r + \gamma\,(1 - d)\sum_{a'} \pi(a'\mid s')\Big[\min_{i=1,2} \bar Q_i(s', a')
-- \alpha \log \pi(a'\mid s')\Big],$$
 
-where $\bar Q_i$ are the **target critics**, a Polyak average of the online ones (section 2),
-and $d$ is the termination flag. The critic loss (`critic_loss`) is the halved squared error
-summed over the two critics,
-
-$$\mathcal{L}_Q = \tfrac12 \sum_i \operatorname{mean}_B \big(Q_i(s, a) - y\big)^2 .$$
-
-The target is computed under `torch.no_grad()`: it is a regression target, not something to
-be moved towards the prediction. One training step is: sample, compute $y$, one Adam step on
-$\mathcal{L}_Q$, one Polyak step of the target critics.
-""")
-
-code(r"""
+# %%
 def train_critic(mdp, pi, alpha, *, tau, lr, steps, seed, decay_lr, batch_size=128, eval_every=25):
     # Soft policy evaluation of the fixed policy pi (S, A) from sampled transitions.
     # Returns the critic and its max error against the exact Q^pi every eval_every steps.
@@ -206,8 +191,13 @@ def train_critic(mdp, pi, alpha, *, tau, lr, steps, seed, decay_lr, batch_size=1
         with torch.no_grad():
             next_q = target_critic(batch["next_obs"])  # (2, B, A)   Q̄_i(s', ·)
             y = soft_bellman_target(
-                batch["reward"], batch["terminated"], next_q, log_pi_t[s_next], alpha,
-                mdp.gamma, next_probs=pi_t[s_next],
+                batch["reward"],
+                batch["terminated"],
+                next_q,
+                log_pi_t[s_next],
+                alpha,
+                mdp.gamma,
+                next_probs=pi_t[s_next],
             )  # (B,)
         q = q_at(critic(batch["obs"]), batch["action"])  # (2, B)   Q_i(s, a)
         loss = critic_loss(q, y)
@@ -217,71 +207,77 @@ def train_critic(mdp, pi, alpha, *, tau, lr, steps, seed, decay_lr, batch_size=1
         schedule.step()
         polyak_update(target_critic, critic, tau)  # Q̄ ← (1 − τ) Q̄ + τ Q
     return critic, np.array(checkpoints), np.array(errors)
-""")
 
-md(r"""
-Four thousand steps with Adam, a learning rate falling linearly from $3\cdot10^{-3}$, and
-$\tau = 0.02$ (section 2 is about that choice).
-""")
 
-code(r"""
+# %% [markdown]
+# Four thousand steps with Adam, a learning rate falling linearly from $3\cdot10^{-3}$, and
+# $\tau = 0.02$ (section 2 is about that choice).
+
+# %%
 critic, steps_1, errors_1 = train_critic(
     mdp, pi_fixed, ALPHA, tau=0.02, lr=3e-3, steps=4000, seed=0, decay_lr=True
 )
 Q_learned = q_table(critic)  # (2, S, A)
-print(f"max |Q_i - Q^pi| at the start: {errors_1[0]:.3f}, after 1000 steps: {errors_1[40]:.3f}, "
-      f"at the end: {errors_1[-1]:.3f}")
+print(
+    f"max |Q_i - Q^pi| at the start: {errors_1[0]:.3f}, after 1000 steps: {errors_1[40]:.3f}, "
+    f"at the end: {errors_1[-1]:.3f}"
+)
 print("critic 1 minus exact:")
 print(tidy(Q_learned[0] - Q_exact, 2))
 CRITIC_TOLERANCE = 0.1
 assert errors_1[-1] < CRITIC_TOLERANCE, errors_1[-1]
-""")
 
-code(r"""
+# %%
 fig, (ax_curve, ax_scatter) = plt.subplots(1, 2, figsize=(11, 4))
 ax_curve.semilogy(steps_1, errors_1)
 ax_curve.axhline(CRITIC_TOLERANCE, color="gray", ls="--", lw=1, label="tolerance of the assert")
-ax_curve.set(xlabel="gradient step", ylabel=r"max$_{i,s,a}$ |Q$_i$ − Q$^\pi$|",
-             title="Neural critic vs exact soft policy evaluation")
+ax_curve.set(
+    xlabel="gradient step",
+    ylabel=r"max$_{i,s,a}$ |Q$_i$ − Q$^\pi$|",
+    title="Neural critic vs exact soft policy evaluation",
+)
 ax_curve.legend()
 lims = [Q_exact.min() - 0.3, Q_exact.max() + 0.3]
 for i, marker in enumerate("ox"):
-    ax_scatter.scatter(Q_exact.ravel(), Q_learned[i].ravel(), marker=marker, label=f"critic {i + 1}")
+    ax_scatter.scatter(
+        Q_exact.ravel(), Q_learned[i].ravel(), marker=marker, label=f"critic {i + 1}"
+    )
 ax_scatter.plot(lims, lims, color="gray", lw=1)
-ax_scatter.set(xlim=lims, ylim=lims, xlabel=r"exact Q$^\pi$(s, a)  (tabular oracle)",
-               ylabel=r"learned Q$_i$(s, a)", title="After 4000 steps: all 24 state-action pairs")
+ax_scatter.set(
+    xlim=lims,
+    ylim=lims,
+    xlabel=r"exact Q$^\pi$(s, a)  (tabular oracle)",
+    ylabel=r"learned Q$_i$(s, a)",
+    title="After 4000 steps: all 24 state-action pairs",
+)
 ax_scatter.legend()
 fig.tight_layout()
 plt.show()
-""")
 
-md(r"""
-The error falls fast at first (the rewards are learned in a few hundred steps) and then more
-slowly: the bootstrapped part of the target can only be right once the target critics are, and
-they follow the online critics with a lag. The last stretch is due to the decaying learning
-rate, which lets the noise of the sampled $s'$ average out.
-""")
+# %% [markdown]
+# The error falls fast at first (the rewards are learned in a few hundred steps) and then more
+# slowly: the bootstrapped part of the target can only be right once the target critics are, and
+# they follow the online critics with a lag. The last stretch is due to the decaying learning
+# rate, which lets the noise of the sampled $s'$ average out.
 
-# --------------------------------------------------------------------------------- tau
-md(r"""
-## 2. Target networks: how fast should $\bar Q$ follow $Q$?
+# %% [markdown]
+# ## 2. Target networks: how fast should $\bar Q$ follow $Q$?
+#
+# After every gradient step, `polyak_update` moves the target critics a fraction $\tau$ of the way
+# to the online ones, $\bar\theta \leftarrow (1-\tau)\bar\theta + \tau\theta$. So $\bar\theta$ is
+# an exponential moving average of the online parameters over roughly the last $1/\tau$ steps:
+#
+# * $\tau = 1$: no target network, the target is computed from the very network being trained;
+# * $\tau = 0.005$ (SAC's default): an average over about 200 steps;
+# * $\tau = 0.0005$: over about 2000 steps.
+#
+# A lagging target slows the propagation of value information: each "round" of bootstrapping
+# takes about $1/\tau$ steps, and errors shrink by a factor of about $\gamma$ per round. But it
+# also filters out the noise of each gradient step, and it stops the target from chasing the
+# prediction. To make the trade visible, we use a longer horizon, $\gamma = 0.95$ (bootstrapping
+# matters more), and a large constant learning rate, $10^{-2}$ (noisier steps), for 3000 steps.
 
-After every gradient step, `polyak_update` moves the target critics a fraction $\tau$ of the way
-to the online ones, $\bar\theta \leftarrow (1-\tau)\bar\theta + \tau\theta$. So $\bar\theta$ is
-an exponential moving average of the online parameters over roughly the last $1/\tau$ steps:
-
-* $\tau = 1$: no target network, the target is computed from the very network being trained;
-* $\tau = 0.005$ (SAC's default): an average over about 200 steps;
-* $\tau = 0.0005$: over about 2000 steps.
-
-A lagging target slows the propagation of value information: each "round" of bootstrapping
-takes about $1/\tau$ steps, and errors shrink by a factor of about $\gamma$ per round. But it
-also filters out the noise of each gradient step, and it stops the target from chasing the
-prediction. To make the trade visible, we use a longer horizon, $\gamma = 0.95$ (bootstrapping
-matters more), and a large constant learning rate, $10^{-2}$ (noisier steps), for 3000 steps.
-""")
-
-code(r"""
+# %%
 mdp_long = tabular.FiniteMDP(mdp.P, mdp.R, 0.95)
 TAUS = (1.0, 0.005, 0.0005)
 tau_runs = {}
@@ -290,40 +286,48 @@ for tau in TAUS:
         mdp_long, pi_fixed, ALPHA, tau=tau, lr=1e-2, steps=3000, seed=0, decay_lr=False
     )
     tau_runs[tau] = errors_tau
-""")
 
-code(r"""
+# %%
 fig, ax = plt.subplots(figsize=(8, 4))
 for tau, errors_tau in tau_runs.items():
     ax.semilogy(steps_tau, errors_tau, label=f"τ = {tau:g}", lw=1.2)
-ax.set(xlabel="gradient step", ylabel=r"max$_{i,s,a}$ |Q$_i$ − Q$^\pi$|",
-       title=r"Target networks on the same problem ($\gamma$ = 0.95, lr = 1e-2)")
+ax.set(
+    xlabel="gradient step",
+    ylabel=r"max$_{i,s,a}$ |Q$_i$ − Q$^\pi$|",
+    title=r"Target networks on the same problem ($\gamma$ = 0.95, lr = 1e-2)",
+)
 ax.legend()
 fig.tight_layout()
 plt.show()
-""")
 
-md(r"""
-Four numbers per run: **speed**, the first step at which the error falls below $0.5$; the
-**mean** and the **worst** error over the last third of training; and the **wobble**, the
-standard deviation of $\log(\text{error})$ over the last third, a measure of how much the
-error swings relative to its size (0.1 means swings of about ±10 %).
-""")
 
-code(r"""
+# %% [markdown]
+# Four numbers per run: **speed**, the first step at which the error falls below $0.5$; the
+# **mean** and the **worst** error over the last third of training; and the **wobble**, the
+# standard deviation of $\log(\text{error})$ over the last third, a measure of how much the
+# error swings relative to its size (0.1 means swings of about ±10 %).
+
+
+# %%
 def summarise(errors_tau, threshold=0.5):
     late = errors_tau[2 * len(errors_tau) // 3 :]
     below = np.flatnonzero(errors_tau < threshold)
     first = int(steps_tau[below[0]]) if below.size else None
-    return {"first": first, "mean": float(late.mean()), "worst": float(late.max()),
-            "wobble": float(np.log(late).std())}
+    return {
+        "first": first,
+        "mean": float(late.mean()),
+        "worst": float(late.max()),
+        "wobble": float(np.log(late).std()),
+    }
 
 
 summary = {tau: summarise(errors_tau) for tau, errors_tau in tau_runs.items()}
 print(f"{'tau':>8} {'steps to < 0.5':>15} {'late mean':>10} {'late worst':>11} {'wobble':>7}")
 for tau, row in summary.items():
-    print(f"{tau:>8g} {str(row['first']):>15} {row['mean']:>10.3f} {row['worst']:>11.3f} "
-          f"{row['wobble']:>7.3f}")
+    print(
+        f"{tau:>8g} {str(row['first']):>15} {row['mean']:>10.3f} {row['worst']:>11.3f} "
+        f"{row['wobble']:>7.3f}"
+    )
 
 fast, default, slow = summary[1.0], summary[0.005], summary[0.0005]
 # Speed: tau = 1 gets below 0.5 within a few hundred steps, the lagging targets take thousands.
@@ -336,59 +340,55 @@ assert fast["mean"] < default["mean"] < slow["mean"]
 assert fast["wobble"] > 2.5 * default["wobble"] and fast["wobble"] > 2.5 * slow["wobble"]
 assert default["wobble"] > slow["wobble"]  # and the slowest target is the smoothest
 assert fast["worst"] > 1.5 * fast["mean"] and default["worst"] < 1.4 * default["mean"]
-""")
 
-md(r"""
-What the run shows, honestly:
+# %% [markdown]
+# What the run shows, honestly:
+#
+# * **$\tau = 1$ is the fastest**, and within 3000 steps it even has the lowest average error.
+#   Here it does not diverge: with one-hot features and a small network the "deadly triad"
+#   (function approximation, bootstrapping, off-policy data) does not blow up. Its cost is
+#   **instability**: every gradient step moves the target too, the noise of one step is fed
+#   straight into the next target, and the error keeps swinging instead of settling. Its worst
+#   error over the last third is about twice its mean there; stopping at an unlucky moment gives
+#   a critic about as far off as the worst moment of the $\tau = 0.005$ run.
+# * **$\tau = 0.005$** is smooth and still improving steadily at the end, but slow: a round of
+#   bootstrapping takes about $1/\tau = 200$ steps and shrinks the error by only about
+#   $\gamma$, so the error falls by a factor $e$ only every $1/(\tau(1-\gamma)) = 4000$ steps.
+# * **$\tau = 0.0005$** is smoother still and ten times slower again: far too slow for this
+#   budget.
+#
+# SAC runs for a million steps, so its default $\tau = 0.005$ pays little for the speed it loses
+# and gains stability in large networks, where a target that moves with every step can make the
+# regression chase itself. On this tiny problem a faster $\tau = 0.02$ (sections 1 and 6) is a
+# good compromise.
 
-* **$\tau = 1$ is the fastest**, and within 3000 steps it even has the lowest average error.
-  Here it does not diverge: with one-hot features and a small network the "deadly triad"
-  (function approximation, bootstrapping, off-policy data) does not blow up. Its cost is
-  **instability**: every gradient step moves the target too, the noise of one step is fed
-  straight into the next target, and the error keeps swinging instead of settling. Its worst
-  error over the last third is about twice its mean there; stopping at an unlucky moment gives
-  a critic about as far off as the worst moment of the $\tau = 0.005$ run.
-* **$\tau = 0.005$** is smooth and still improving steadily at the end, but slow: a round of
-  bootstrapping takes about $1/\tau = 200$ steps and shrinks the error by only about
-  $\gamma$, so the error falls by a factor $e$ only every $1/(\tau(1-\gamma)) = 4000$ steps.
-* **$\tau = 0.0005$** is smoother still and ten times slower again: far too slow for this
-  budget.
+# %% [markdown]
+# ## 3. Q-function stability: overestimation and clipped double-Q
+#
+# The soft value of the next state is a (soft) **maximum** over actions: for the Boltzmann policy
+# $\pi = \operatorname{softmax}(Q/\alpha)$,
+#
+# $$V(s') = \sum_{a'} \pi(a'\mid s')\big[Q(s',a') - \alpha\log\pi(a'\mid s')\big]
+# = \alpha \log \sum_{a'} \exp\big(Q(s',a')/\alpha\big),$$
+#
+# which tends to $\max_{a'} Q(s', a')$ as $\alpha \to 0$. Both are convex functions of the
+# $Q$-values, so by Jensen's inequality, **unbiased noise in $Q$ becomes upward bias in $V$**:
+# $\mathbb{E}[\max_a(Q + \varepsilon)] \ge \max_a Q$. The critic is then trained towards the
+# inflated value, and through bootstrapping the bias is passed on and compounds, roughly by a
+# factor $\gamma/(1-\gamma)$.
+#
+# SAC (after TD3) keeps two independently initialised critics and uses their minimum in the
+# target.
+# We measure both against the oracle with a noise model: every estimate is the exact soft-optimal
+# $Q^*$ plus independent Gaussian noise of standard deviation $\sigma$, per critic, state and
+# action. Maximisation bias is largest when many actions are nearly tied, so this section uses an
+# MDP with $A = 10$ actions and small rewards, and $\alpha = 0.1$.
+#
+# The next-state value is computed with `soft_bellman_target` itself: with $r = 0$, $\gamma = 1$
+# and no termination, the target *is* $V(s')$; the policy is the Boltzmann policy of the
+# (minimum) critic, which is what SAC's actor is trained to be.
 
-SAC runs for a million steps, so its default $\tau = 0.005$ pays little for the speed it loses
-and gains stability in large networks, where a target that moves with every step can make the
-regression chase itself. On this tiny problem a faster $\tau = 0.02$ (sections 1 and 6) is a
-good compromise.
-""")
-
-# --------------------------------------------------------------------------------- overestimation
-md(r"""
-## 3. Q-function stability: overestimation and clipped double-Q
-
-The soft value of the next state is a (soft) **maximum** over actions: for the Boltzmann policy
-$\pi = \operatorname{softmax}(Q/\alpha)$,
-
-$$V(s') = \sum_{a'} \pi(a'\mid s')\big[Q(s',a') - \alpha\log\pi(a'\mid s')\big]
-= \alpha \log \sum_{a'} \exp\big(Q(s',a')/\alpha\big),$$
-
-which tends to $\max_{a'} Q(s', a')$ as $\alpha \to 0$. Both are convex functions of the
-$Q$-values, so by Jensen's inequality, **unbiased noise in $Q$ becomes upward bias in $V$**:
-$\mathbb{E}[\max_a(Q + \varepsilon)] \ge \max_a Q$. The critic is then trained towards the
-inflated value, and through bootstrapping the bias is passed on and compounds, roughly by a
-factor $\gamma/(1-\gamma)$.
-
-SAC (after TD3) keeps two independently initialised critics and uses their minimum in the
-target.
-We measure both against the oracle with a noise model: every estimate is the exact soft-optimal
-$Q^*$ plus independent Gaussian noise of standard deviation $\sigma$, per critic, state and
-action. Maximisation bias is largest when many actions are nearly tied, so this section uses an
-MDP with $A = 10$ actions and small rewards, and $\alpha = 0.1$.
-
-The next-state value is computed with `soft_bellman_target` itself: with $r = 0$, $\gamma = 1$
-and no termination, the target *is* $V(s')$; the policy is the Boltzmann policy of the
-(minimum) critic, which is what SAC's actor is trained to be.
-""")
-
-code(r"""
+# %%
 mdp_ties = random_mdp(8, 10, gamma=0.9, seed=3, reward_scale=0.3)
 ALPHA_TIES = 0.1
 Q_star_ties, V_star_ties = tabular.soft_value_iteration(mdp_ties, ALPHA_TIES)
@@ -418,29 +418,33 @@ for sigma in SIGMAS:
     hard_q = torch.as_tensor(Q_hard_ties + noise).reshape(2, -1, 10)
     V_soft = np.tile(V_star_ties, n_draws)  # the exact value of each row
     V_hard = np.tile(V_hard_ties, n_draws)
-    one_step["soft, 1 critic"].append(float((estimated_value(soft_q[:1], ALPHA_TIES).numpy() - V_soft).mean()))
-    one_step["soft, min of 2"].append(float((estimated_value(soft_q, ALPHA_TIES).numpy() - V_soft).mean()))
+    one_step["soft, 1 critic"].append(
+        float((estimated_value(soft_q[:1], ALPHA_TIES).numpy() - V_soft).mean())
+    )
+    one_step["soft, min of 2"].append(
+        float((estimated_value(soft_q, ALPHA_TIES).numpy() - V_soft).mean())
+    )
     one_step["hard, 1 critic"].append(float((hard_value(hard_q[:1]).numpy() - V_hard).mean()))
     one_step["hard, min of 2"].append(float((hard_value(hard_q).numpy() - V_hard).mean()))
 one_step = {name: np.array(bias) for name, bias in one_step.items()}
 print("one-step bias of V(s') (mean estimate minus exact), per noise level sigma =", SIGMAS)
 for name, bias in one_step.items():
     print(f"  {name:>15}: {tidy(bias)}")
-""")
 
-md(r"""
-**Compounding.** Now let the noisy values be bootstrapped: a "fitted" soft value iteration in
-which each backup is made from the current estimates and then fitted with fresh noise,
 
-$$Q_i^{k+1} = R + \gamma P\, \hat V^k + \sigma\,\varepsilon_i^{k+1}, \qquad
-\hat V^k = \text{value of } \min_i Q_i^k \text{ (or of } Q_1^k \text{ alone)}.$$
+# %% [markdown]
+# **Compounding.** Now let the noisy values be bootstrapped: a "fitted" soft value iteration in
+# which each backup is made from the current estimates and then fitted with fresh noise,
+#
+# $$Q_i^{k+1} = R + \gamma P\, \hat V^k + \sigma\,\varepsilon_i^{k+1}, \qquad
+# \hat V^k = \text{value of } \min_i Q_i^k \text{ (or of } Q_1^k \text{ alone)}.$$
+#
+# The noise has mean zero, so without the maximisation the iteration would fluctuate around
+# $Q^*$. We run 250 backups for every $\sigma$ at once and average the last 200 against the
+# oracle's $Q^*$.
 
-The noise has mean zero, so without the maximisation the iteration would fluctuate around
-$Q^*$. We run 250 backups for every $\sigma$ at once and average the last 200 against the
-oracle's $Q^*$.
-""")
 
-code(r"""
+# %%
 def fitted_value_iteration_bias(n_critics, sigmas, n_backups=250, burn_in=50, seed=0):
     rng = np.random.default_rng(seed)
     n_states, n_actions = mdp_ties.R.shape
@@ -464,29 +468,36 @@ compounded = {
 print("bias of Q after bootstrapping (mean over s, a of estimate minus Q*), sigma =", SIGMAS)
 for name, bias in compounded.items():
     print(f"  {name:>15}: {tidy(bias)}")
-""")
 
-code(r"""
+# %%
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-styles = {"soft, 1 critic": ("C3", "-"), "soft, min of 2": ("C0", "-"),
-          "hard, 1 critic": ("C3", ":"), "hard, min of 2": ("C0", ":")}
+styles = {
+    "soft, 1 critic": ("C3", "-"),
+    "soft, min of 2": ("C0", "-"),
+    "hard, 1 critic": ("C3", ":"),
+    "hard, min of 2": ("C0", ":"),
+}
 for name, bias in one_step.items():
     color, ls = styles[name]
     ax1.plot(SIGMAS, bias, marker="o", color=color, ls=ls, label=name)
 for name, bias in compounded.items():
     color, ls = styles[name]
     ax2.plot(SIGMAS, bias, marker="o", color=color, ls=ls, label=name)
-for ax, title in ((ax1, "One step: bias of the next-state value"),
-                  (ax2, "After bootstrapping: bias of Q")):
+for ax, title in (
+    (ax1, "One step: bias of the next-state value"),
+    (ax2, "After bootstrapping: bias of Q"),
+):
     ax.axhline(0, color="gray", lw=1)
-    ax.set(xlabel=r"noise of the critic estimates $\sigma$", ylabel="estimate − exact (oracle)",
-           title=title)
+    ax.set(
+        xlabel=r"noise of the critic estimates $\sigma$",
+        ylabel="estimate − exact (oracle)",
+        title=title,
+    )
     ax.legend()
 fig.tight_layout()
 plt.show()
-""")
 
-code(r"""
+# %%
 single, twin = compounded["soft, 1 critic"], compounded["soft, min of 2"]
 # A single critic overestimates at every noise level, one step and after bootstrapping ...
 assert np.all(one_step["soft, 1 critic"] > 0) and np.all(one_step["hard, 1 critic"] > 0)
@@ -500,40 +511,38 @@ assert twin[0] < 0
 # ... and at the largest noise its bias is a small fraction of the single critic's.
 assert abs(twin[-1]) < 0.2 * single[-1]
 print(f"sigma = {SIGMAS[-1]}: single critic bias {single[-1]:+.3f}, min of two {twin[-1]:+.3f}")
-""")
 
-md(r"""
-The single critic's bias grows quickly with the noise and is amplified by bootstrapping; the
-minimum of two critics removes most of it at large noise. It is not free: with independent
-errors, $\min(\varepsilon_1, \varepsilon_2)$ has mean $-\sigma/\sqrt\pi$, so at small noise,
-where there is little maximisation bias to cancel, the minimum **underestimates**, and that
-bias compounds too. The trade is still a good one for actor-critic methods: the actor searches
-for actions with high $Q$, so an overestimate attracts the policy towards exactly the errors
-that produced it, and the next targets inherit them; an underestimate repels the policy from
-its own errors and does not feed itself in the same way. (Real twin critics are trained on the
-same data, so their errors are positively correlated and the minimum's downward pull is
-smaller than in this independent-noise model.)
-""")
 
-# --------------------------------------------------------------------------------- actor
-md(r"""
-## 4. The actor: gradient steps towards the Boltzmann policy
+# %% [markdown]
+# The single critic's bias grows quickly with the noise and is amplified by bootstrapping; the
+# minimum of two critics removes most of it at large noise. It is not free: with independent
+# errors, $\min(\varepsilon_1, \varepsilon_2)$ has mean $-\sigma/\sqrt\pi$, so at small noise,
+# where there is little maximisation bias to cancel, the minimum **underestimates**, and that
+# bias compounds too. The trade is still a good one for actor-critic methods: the actor searches
+# for actions with high $Q$, so an overestimate attracts the policy towards exactly the errors
+# that produced it, and the next targets inherit them; an underestimate repels the policy from
+# its own errors and does not feed itself in the same way. (Real twin critics are trained on the
+# same data, so their errors are positively correlated and the minimum's downward pull is
+# smaller than in this independent-noise model.)
 
-Freeze the critic trained in section 1 and take $Q(s,a) = \min_i Q_i(s,a)$ from it. The actor is
-the simplest softmax policy there is: a table of logits, $\pi(\cdot\mid s) =
-\operatorname{softmax}(\text{logits}[s])$, starting uniform. `actor_loss` with `probs` computes
+# %% [markdown]
+# ## 4. The actor: gradient steps towards the Boltzmann policy
+#
+# Freeze the critic trained in section 1 and take $Q(s,a) = \min_i Q_i(s,a)$ from it. The actor is
+# the simplest softmax policy there is: a table of logits, $\pi(\cdot\mid s) =
+# \operatorname{softmax}(\text{logits}[s])$, starting uniform. `actor_loss` with `probs` computes
+#
+# $$\mathcal{L}_\pi = \operatorname{mean}_s \sum_a \pi(a\mid s)\big[\alpha\log\pi(a\mid s) -
+# Q(s,a)\big] = \operatorname{mean}_s \Big[\alpha\,\mathrm{KL}\big(\pi(\cdot\mid s)\,\big\|\,
+# \tfrac{1}{Z(s)}e^{Q(s,\cdot)/\alpha}\big) - \alpha \log Z(s)\Big],$$
+#
+# and since $\log Z$ does not depend on $\pi$, its minimiser is the Boltzmann policy
+# $\operatorname{softmax}(Q/\alpha)$: exactly `soft_policy_improvement(Q, alpha)` of the oracle.
+# The critic is evaluated inside `frozen(critic)` so that the actor's backward pass leaves the
+# critic's gradients alone.
 
-$$\mathcal{L}_\pi = \operatorname{mean}_s \sum_a \pi(a\mid s)\big[\alpha\log\pi(a\mid s) -
-Q(s,a)\big] = \operatorname{mean}_s \Big[\alpha\,\mathrm{KL}\big(\pi(\cdot\mid s)\,\big\|\,
-\tfrac{1}{Z(s)}e^{Q(s,\cdot)/\alpha}\big) - \alpha \log Z(s)\Big],$$
 
-and since $\log Z$ does not depend on $\pi$, its minimiser is the Boltzmann policy
-$\operatorname{softmax}(Q/\alpha)$: exactly `soft_policy_improvement(Q, alpha)` of the oracle.
-The critic is evaluated inside `frozen(critic)` so that the actor's backward pass leaves the
-critic's gradients alone.
-""")
-
-code(r"""
+# %%
 def q_values_frozen(critic, obs):
     with frozen(critic):
         return critic(obs)  # (2, B, A), no gradient into the critic
@@ -548,7 +557,7 @@ logits = torch.zeros(N_STATES, N_ACTIONS, requires_grad=True)  # uniform start
 actor_optimizer = torch.optim.SGD([logits], lr=20.0)  # plain gradient descent (see below)
 q_all_states = q_values_frozen(critic, ONE_HOT)  # the critic is fixed: evaluate once
 gap_history = []
-for step in range(1000):
+for _ in range(1000):
     log_probs = F.log_softmax(logits, dim=-1)  # (S, A)
     loss = actor_loss(log_probs, q_all_states, ALPHA, probs=log_probs.exp())
     actor_optimizer.zero_grad()
@@ -563,58 +572,56 @@ gap = np.abs(pi_actor - pi_improved).max()
 print("max |pi_actor - softmax(Q/alpha)| below 1e-6:", gap < 1e-6)  # float32 resolution ~1e-7
 assert gap < 1e-3
 assert all(p.grad is None for p in critic.parameters())  # the critic received no gradient
-""")
 
-code(r"""
+# %%
 fig, ax = plt.subplots(figsize=(7, 3.5))
 ax.semilogy(gap_history)
 ax.axhline(1e-3, color="gray", ls="--", lw=1, label="tolerance of the assert")
-ax.set(xlabel="actor gradient step", ylabel=r"max$_{s,a}$ |π − softmax(Q/α)|",
-       title="Actor-loss updates converge to soft policy improvement")
+ax.set(
+    xlabel="actor gradient step",
+    ylabel=r"max$_{s,a}$ |π − softmax(Q/α)|",
+    title="Actor-loss updates converge to soft policy improvement",
+)
 ax.legend()
 fig.tight_layout()
 plt.show()
-""")
 
-md(r"""
-The greedy-looking improvement step of soft policy iteration, $\pi \leftarrow
-\operatorname{softmax}(Q/\alpha)$, is thus replaced in SAC by gradient descent on a loss whose
-minimum is that same policy. With a continuous action the sum over actions becomes one
-reparameterised sample, but the minimiser is the same. (Run it longer and the gap stops
-shrinking near $10^{-7}$: that is the resolution of float32 probabilities, not of the method.)
+# %% [markdown]
+# The greedy-looking improvement step of soft policy iteration, $\pi \leftarrow
+# \operatorname{softmax}(Q/\alpha)$, is thus replaced in SAC by gradient descent on a loss whose
+# minimum is that same policy. With a continuous action the sum over actions becomes one
+# reparameterised sample, but the minimiser is the same. (Run it longer and the gap stops
+# shrinking near $10^{-7}$: that is the resolution of float32 probabilities, not of the method.)
+#
+# A practical remark: this actor uses plain gradient descent. The loss is averaged over eight
+# states, so its gradient is small and a large step size (20) is stable. With Adam instead, the
+# gap shrinks just as fast at first, but near the optimum Adam divides tiny gradients by their
+# own tiny running scale, and the gap jumps back up by orders of magnitude every few hundred
+# steps. In SAC proper the critic keeps moving, so the actor never sits at such an exact optimum
+# and Adam is the usual choice.
 
-A practical remark: this actor uses plain gradient descent. The loss is averaged over eight
-states, so its gradient is small and a large step size (20) is stable. With Adam instead, the
-gap shrinks just as fast at first, but near the optimum Adam divides tiny gradients by their
-own tiny running scale, and the gap jumps back up by orders of magnitude every few hundred
-steps. In SAC proper the critic keeps moving, so the actor never sits at such an exact optimum
-and Adam is the usual choice.
-""")
+# %% [markdown]
+# ## 5. The temperature: driving the entropy to its target
+#
+# Instead of fixing $\alpha$, SAC fixes a **target entropy** $\bar{\mathcal H}$ and adapts
+# $\alpha$ with `temperature_loss`,
+#
+# $$\mathcal{L}_\alpha = -\log\alpha\cdot\operatorname{mean}_s\big[\textstyle\sum_a
+# \pi(a\mid s)\log\pi(a\mid s) + \bar{\mathcal H}\big], \qquad
+# \frac{\partial\mathcal{L}_\alpha}{\partial\log\alpha} = \mathcal{H}(\pi) - \bar{\mathcal H}.$$
+#
+# Too little entropy makes the gradient negative, so descent raises $\alpha$, which makes the
+# actor's target $\operatorname{softmax}(Q/\alpha)$ flatter, which raises the entropy; too much
+# lowers $\alpha$. We alternate one actor step (with the current $\alpha$, detached) and one
+# temperature step, keeping the critic fixed, with $\bar{\mathcal H} = 0.6$ nats (the uniform
+# policy over three actions has $\log 3 \approx 1.10$).
+#
+# At the fixed point the actor is $\operatorname{softmax}(Q/\alpha^\star)$ and its mean entropy is
+# $\bar{\mathcal H}$; we can find $\alpha^\star$ independently by solving
+# $\operatorname{mean}_s \mathcal{H}\big(\operatorname{softmax}(Q(s,\cdot)/\alpha)\big) =
+# \bar{\mathcal H}$ for $\alpha$ with a root finder.
 
-# --------------------------------------------------------------------------------- temperature
-md(r"""
-## 5. The temperature: driving the entropy to its target
-
-Instead of fixing $\alpha$, SAC fixes a **target entropy** $\bar{\mathcal H}$ and adapts
-$\alpha$ with `temperature_loss`,
-
-$$\mathcal{L}_\alpha = -\log\alpha\cdot\operatorname{mean}_s\big[\textstyle\sum_a
-\pi(a\mid s)\log\pi(a\mid s) + \bar{\mathcal H}\big], \qquad
-\frac{\partial\mathcal{L}_\alpha}{\partial\log\alpha} = \mathcal{H}(\pi) - \bar{\mathcal H}.$$
-
-Too little entropy makes the gradient negative, so descent raises $\alpha$, which makes the
-actor's target $\operatorname{softmax}(Q/\alpha)$ flatter, which raises the entropy; too much
-lowers $\alpha$. We alternate one actor step (with the current $\alpha$, detached) and one
-temperature step, keeping the critic fixed, with $\bar{\mathcal H} = 0.6$ nats (the uniform
-policy over three actions has $\log 3 \approx 1.10$).
-
-At the fixed point the actor is $\operatorname{softmax}(Q/\alpha^\star)$ and its mean entropy is
-$\bar{\mathcal H}$; we can find $\alpha^\star$ independently by solving
-$\operatorname{mean}_s \mathcal{H}\big(\operatorname{softmax}(Q(s,\cdot)/\alpha)\big) =
-\bar{\mathcal H}$ for $\alpha$ with a root finder.
-""")
-
-code(r"""
+# %%
 TARGET_ENTROPY = 0.6
 
 
@@ -632,7 +639,7 @@ log_alpha = torch.zeros((), requires_grad=True)  # alpha = 1 to start
 actor_optimizer = torch.optim.SGD([logits], lr=20.0)
 alpha_optimizer = torch.optim.Adam([log_alpha], lr=0.01)
 alpha_history, entropy_history = [], []
-for step in range(1000):
+for _ in range(1000):
     alpha = log_alpha.exp()  # carries a gradient into log_alpha ...
     log_probs = F.log_softmax(logits, dim=-1)
     loss_pi = actor_loss(log_probs, q_all_states, alpha, probs=log_probs.exp())
@@ -654,9 +661,8 @@ print(f"alpha: learned {final_alpha:.4f}, root finder {alpha_star:.4f}")
 print(f"mean entropy: {final_entropy:.4f} nats (target {TARGET_ENTROPY})")
 assert abs(final_entropy - TARGET_ENTROPY) < 5e-3
 assert abs(final_alpha - alpha_star) < 0.01 * alpha_star
-""")
 
-code(r"""
+# %%
 fig, (ax_a, ax_h) = plt.subplots(1, 2, figsize=(11, 3.5))
 ax_a.plot(alpha_history)
 ax_a.axhline(alpha_star, color="gray", ls="--", lw=1, label=r"$\alpha^\star$ (root finder)")
@@ -668,36 +674,34 @@ ax_h.set(xlabel="step", ylabel="mean policy entropy (nats)", title="Entropy of t
 ax_h.legend()
 fig.tight_layout()
 plt.show()
-""")
 
-md(r"""
-The constraint is on the **average** entropy over the states in the batch (here all states
-equally): states where one action is clearly better end up with less entropy than $0.6$ nats,
-states with near-ties with more. One temperature cannot set each state's entropy separately.
-""")
+# %% [markdown]
+# The constraint is on the **average** entropy over the states in the batch (here all states
+# equally): states where one action is clearly better end up with less entropy than $0.6$ nats,
+# states with near-ties with more. One temperature cannot set each state's entropy separately.
 
-# --------------------------------------------------------------------------------- actor-critic
-md(r"""
-## 6. Critic and actor together: soft policy iteration, approximately
+# %% [markdown]
+# ## 6. Critic and actor together: soft policy iteration, approximately
+#
+# Now nothing is fixed except $\alpha = 0.5$. Each step of the loop below does what SAC does:
+#
+# 1. sample a batch of transitions;
+# 2. **critic step**: the target uses the **current** actor's $\pi(\cdot\mid s')$, never an
+#    action from the buffer, so the critic evaluates the policy being learned;
+# 3. **actor step** on the batch's states, with the critic frozen;
+# 4. Polyak step of the target critics ($\tau = 0.02$).
+#
+# The actor is now a small network too (one-hot state → 64 ReLU units → 3 logits). If the pair
+# converges, the actor is the Boltzmann policy of its own soft $Q$, which is the fixed point of
+# soft policy iteration: the soft-optimal policy $\pi^*$ of `soft_policy_iteration`.
 
-Now nothing is fixed except $\alpha = 0.5$. Each step of the loop below does what SAC does:
-
-1. sample a batch of transitions;
-2. **critic step**: the target uses the **current** actor's $\pi(\cdot\mid s')$, never an
-   action from the buffer, so the critic evaluates the policy being learned;
-3. **actor step** on the batch's states, with the critic frozen;
-4. Polyak step of the target critics ($\tau = 0.02$).
-
-The actor is now a small network too (one-hot state → 64 ReLU units → 3 logits). If the pair
-converges, the actor is the Boltzmann policy of its own soft $Q$, which is the fixed point of
-soft policy iteration: the soft-optimal policy $\pi^*$ of `soft_policy_iteration`.
-""")
-
-code(r"""
+# %%
 pi_star, Q_star = tabular.soft_policy_iteration(mdp, ALPHA)
 
 
-def train_actor_critic(mdp, alpha, *, steps, seed, tau=0.02, lr=3e-3, batch_size=128, eval_every=50):
+def train_actor_critic(
+    mdp, alpha, *, steps, seed, tau=0.02, lr=3e-3, batch_size=128, eval_every=50
+):
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     critic = DiscreteTwinQ(mdp.n_states, mdp.n_actions, hidden=(64,), n_critics=2)
@@ -705,11 +709,13 @@ def train_actor_critic(mdp, alpha, *, steps, seed, tau=0.02, lr=3e-3, batch_size
     actor = mlp(mdp.n_states, mdp.n_actions, hidden=(64,))  # one-hot state -> logits
     critic_optimizer = torch.optim.Adam(critic.parameters(), lr=lr)
     actor_optimizer = torch.optim.Adam(actor.parameters(), lr=lr)
+
     def decay(t):  # both learning rates fall linearly to 2 %
         return max(0.02, 1.0 - t / steps)
 
-    schedules = [torch.optim.lr_scheduler.LambdaLR(opt, decay)
-                 for opt in (critic_optimizer, actor_optimizer)]
+    schedules = [
+        torch.optim.lr_scheduler.LambdaLR(opt, decay) for opt in (critic_optimizer, actor_optimizer)
+    ]
     history = {"step": [], "policy error": [], "Q error": []}
     for step in range(steps + 1):
         if step % eval_every == 0:
@@ -726,8 +732,13 @@ def train_actor_critic(mdp, alpha, *, steps, seed, tau=0.02, lr=3e-3, batch_size
         with torch.no_grad():
             next_log_probs = F.log_softmax(actor(batch["next_obs"]), dim=-1)  # (B, A)
             y = soft_bellman_target(
-                batch["reward"], batch["terminated"], target_critic(batch["next_obs"]),
-                next_log_probs, alpha, mdp.gamma, next_probs=next_log_probs.exp(),
+                batch["reward"],
+                batch["terminated"],
+                target_critic(batch["next_obs"]),
+                next_log_probs,
+                alpha,
+                mdp.gamma,
+                next_probs=next_log_probs.exp(),
             )
         loss_q = critic_loss(q_at(critic(batch["obs"]), batch["action"]), y)
         critic_optimizer.zero_grad()
@@ -736,8 +747,9 @@ def train_actor_critic(mdp, alpha, *, steps, seed, tau=0.02, lr=3e-3, batch_size
 
         # 3. actor: minimise E_s Σ_a π(a|s) [α log π(a|s) − min_i Q_i(s, a)]
         log_probs = F.log_softmax(actor(batch["obs"]), dim=-1)  # (B, A)
-        loss_pi = actor_loss(log_probs, q_values_frozen(critic, batch["obs"]), alpha,
-                             probs=log_probs.exp())
+        loss_pi = actor_loss(
+            log_probs, q_values_frozen(critic, batch["obs"]), alpha, probs=log_probs.exp()
+        )
         actor_optimizer.zero_grad()
         loss_pi.backward()
         actor_optimizer.step()
@@ -761,41 +773,44 @@ print("soft-optimal policy (soft_policy_iteration):")
 print(tidy(pi_star))
 assert history["policy error"][-1] < POLICY_TOLERANCE
 assert history["Q error"][-1] < Q_TOLERANCE
-""")
 
-code(r"""
+# %%
 fig, (ax_err, ax_bar) = plt.subplots(1, 2, figsize=(11, 4))
 ax_err.semilogy(history["step"], history["policy error"], label=r"max |π − π*|")
 ax_err.semilogy(history["step"], history["Q error"], label=r"max |Q$_i$ − Q*|")
-ax_err.set(xlabel="step (one critic and one actor update each)", ylabel="error vs oracle",
-           title="Interleaved actor-critic vs soft policy iteration")
+ax_err.set(
+    xlabel="step (one critic and one actor update each)",
+    ylabel="error vs oracle",
+    title="Interleaved actor-critic vs soft policy iteration",
+)
 ax_err.legend()
 x = np.arange(N_STATES)
 for a in range(N_ACTIONS):
     offset = (a - 1) * 0.28  # three bars side by side per state
-    ax_bar.bar(x + offset, pi_star[:, a], width=0.26, color=f"C{a}", alpha=0.4,
-               label=f"π*(a={a}|s)")
+    ax_bar.bar(
+        x + offset, pi_star[:, a], width=0.26, color=f"C{a}", alpha=0.4, label=f"π*(a={a}|s)"
+    )
     ax_bar.scatter(x + offset, pi_learned[:, a], color=f"C{a}", marker="x", zorder=3)
-ax_bar.set(xlabel="state s", ylabel="probability", xticks=x,
-           title="Bars: soft-optimal π*; crosses: learned actor")
+ax_bar.set(
+    xlabel="state s",
+    ylabel="probability",
+    xticks=x,
+    title="Bars: soft-optimal π*; crosses: learned actor",
+)
 ax_bar.legend(fontsize=8)
 fig.tight_layout()
 plt.show()
-""")
 
-md(r"""
-The policy is right long before the critic is: the actor only needs the *differences* between
-actions' values, which are learned early, while the absolute level of $Q$ (which includes
-up to $\alpha\log 3/(1-\gamma) \approx 5.5$ of discounted entropy bonus) has to be propagated
-through many rounds of bootstrapping.
-""")
+# %% [markdown]
+# The policy is right long before the critic is: the actor only needs the *differences* between
+# actions' values, which are learned early, while the absolute level of $Q$ (which includes
+# up to $\alpha\log 3/(1-\gamma) \approx 5.5$ of discounted entropy bonus) has to be propagated
+# through many rounds of bootstrapping.
 
-# --------------------------------------------------------------------------------- quiz
-md(r"""
-## 7. Quiz
-""")
+# %% [markdown]
+# ## 7. Quiz
 
-code(r"""
+# %%
 quiz = Quiz(
     [
         Question(
@@ -857,8 +872,7 @@ quiz = Quiz(
                 "positive. Bootstrapping then passes the bias on, roughly amplified by "
                 "γ/(1 − γ).",
                 "The bias appears without any optimiser at all, in section 3's noise model.",
-                "That would be true for a linear function of Q; the (soft) maximum is not "
-                "linear.",
+                "That would be true for a linear function of Q; the (soft) maximum is not linear.",
             ],
         ),
         Question(
@@ -906,18 +920,11 @@ quiz = Quiz(
     title="Notebook 03: soft Bellman critics",
 )
 quiz.show()
-""")
 
-md(r"""
-The feedback a student would see for choosing option A of question 1, and option B of
-question 4:
-""")
+# %% [markdown]
+# The feedback a student would see for choosing option A of question 1, and option B of
+# question 4:
 
-code(r"""
+# %%
 print(quiz.check(0, 0))
 print(quiz.check(3, 1))
-""")
-
-out = Path(__file__).resolve().parent.parent / "notebooks" / "03_soft_bellman_critics.ipynb"
-write_notebook(cells, out)
-print("wrote", out)

@@ -1,0 +1,904 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 06 · What makes SAC work
+#
+# Notebooks 01 to 05 built SAC and ran it. This one takes it apart again, one ingredient at a
+# time, and asks what each contributes. The evidence is four shipped sweeps, each a grid of
+# settings × 3 seeds, **all on `Pendulum-v1`** (swing a pendulum up and hold it there: 3
+# observations $(\cos\theta, \sin\theta, \dot\theta)$, one torque in $[-2, 2]$, reward
+# $-(\theta^2 + 0.1\,\dot\theta^2 + 0.001\,u^2)$ per step, 200 steps per episode, so returns lie
+# between about $-1600$ and $0$). Every run uses 64 × 64 networks, 8000 environment steps, 1000
+# random warm-up steps, and an evaluation of 5 deterministic episodes every 1000 steps; each
+# keeps its agent every 1000 steps (`snapshots/`), so we can go back and question the critic and
+# the policy at any point of training.
+#
+# 1. **Entropy regularisation**: fixed temperatures $\alpha \in \{0, 0.05, 0.2, 1\}$ against the
+#    automatic one; how $\alpha$ and the policy's entropy move; the target entropy; what the
+#    entropy bonus does to exploration, to the return and to robustness;
+# 2. **target networks**: $\tau = 1$ (none), $0.005$ (SAC's default) and $0.0005$;
+# 3. **Q-function stability**: one critic against clipped double-Q, measured the honest way:
+#    the critic's $Q(s,a)$ against Monte-Carlo soft returns of the same policy;
+# 4. a short quiz.
+#
+# The PointMaze of notebook 04 has no such sweep (one run of its SAC takes far longer than one of
+# these), so everything measured here is about Pendulum; notebook 04 shows the maze, where
+# exploration is a matter of reaching the goal at all.
+#
+# **Bands.** Every curve is the mean over the seeds of its setting. The shaded band is ± one
+# standard error of that mean (sample standard deviation / $\sqrt n$) when the setting has at
+# least 3 finished seeds, and the min–max range over seeds when it has fewer; the legend gives
+# $n$. This is the rule of `minisac.plots.plot_bands`, which draws the return curves; the
+# notebook's own `band_plot` applies it to the other curves. Three seeds is few: read a band as
+# "how much the seeds disagree", not as a confidence interval.
+
+# %%
+import math
+import tomllib
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from minisac.analysis import critic_vs_monte_carlo, policy_rollouts
+from minisac.plots import plot_bands
+from minisac.quiz import Question, Quiz
+from minisac.sweep import load_sweep
+from minisac.train import find_results_dir, load_agent, read_csv, snapshot_steps
+
+torch.set_num_threads(1)
+plt.rcParams["figure.dpi"] = 80
+ENV_ID = "Pendulum-v1"
+ENV_NOTE = "Pendulum-v1"  # every figure of this notebook is from this environment
+
+SWEEPS = find_results_dir() / "sweeps"  # results/ beside notebooks/
+
+# The runs this notebook reads: those that had finished when tools/make_nb06.py wrote it
+# (and how many lines each sweep's COMMAND.txt had then).
+FINISHED = {
+    "pendulum_alpha": [
+        "alpha=0.05__seed=0",
+        "alpha=0.05__seed=1",
+        "alpha=0.05__seed=2",
+        "alpha=0.0__seed=0",
+        "alpha=0.0__seed=1",
+        "alpha=0.0__seed=2",
+        "alpha=0.2__seed=0",
+        "alpha=0.2__seed=1",
+        "alpha=0.2__seed=2",
+        "alpha=1.0__seed=0",
+        "alpha=1.0__seed=1",
+        "alpha=1.0__seed=2",
+        "alpha=auto__seed=0",
+        "alpha=auto__seed=1",
+        "alpha=auto__seed=2",
+    ],
+    "pendulum_critics": ["n_critics=1__seed=0", "n_critics=1__seed=1", "n_critics=1__seed=2"],
+    "pendulum_tau": [
+        "tau=0.0005__seed=0",
+        "tau=0.0005__seed=1",
+        "tau=0.0005__seed=2",
+        "tau=1.0__seed=0",
+        "tau=1.0__seed=1",
+        "tau=1.0__seed=2",
+    ],
+    "pendulum_target_entropy": [
+        "target_entropy=-3.0__seed=0",
+        "target_entropy=-3.0__seed=1",
+        "target_entropy=-3.0__seed=2",
+        "target_entropy=0.0__seed=0",
+        "target_entropy=0.0__seed=1",
+        "target_entropy=0.0__seed=2",
+    ],
+}
+COMMAND_LINES = {
+    "pendulum_alpha": 1,
+    "pendulum_critics": 1,
+    "pendulum_tau": 1,
+    "pendulum_target_entropy": 1,
+}
+
+
+def parse_name(name):
+    # "alpha=0.05__seed=1" -> {"alpha": 0.05, "seed": 1}: the grid values, as load_sweep reads them.
+    values = {}
+    for part in name.split("__"):
+        key, text = part.split("=", 1)
+        for kind in (int, float):
+            try:
+                values[key] = kind(text)
+                break
+            except ValueError:
+                pass
+        else:
+            values[key] = text
+    return values
+
+
+def runs(sweep, **where):
+    # The pinned runs of `sweep` whose grid values match `where`, e.g. runs("pendulum_alpha", alpha=0.2).
+    return [r for r in FINISHED[sweep] if all(parse_name(r)[k] == v for k, v in where.items())]
+
+
+def setting_runs(sweep, key, value, baseline):
+    # (sweep, run names) for one setting of `key`; the baseline value is pendulum_alpha's alpha=auto runs
+    if value == baseline:
+        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
+    return sweep, runs(sweep, **{key: value})
+
+
+def eval_rows(sweep, names, **extra):
+    # One row per run and evaluation, like load_sweep's (and sweep.csv's), for the pinned runs.
+    rows = []
+    for name in names:
+        evals = read_csv(SWEEPS / sweep / name / "eval.csv")
+        for k in range(len(evals["step"])):
+            row = {"run": name, **parse_name(name), **extra, "step": int(evals["step"][k])}
+            row.update({c: float(evals[c][k]) for c in ("mean_return", "std_return")})
+            rows.append(row)
+    if (SWEEPS / sweep / "sweep.csv").exists():  # once the sweep has ended: the same numbers
+        shipped = {(r["run"], r["step"]): r["mean_return"] for r in load_sweep(SWEEPS / sweep)}
+        assert all(math.isclose(shipped[r["run"], r["step"]], r["mean_return"]) for r in rows)
+    return rows
+
+
+def stack(sweep, names, column, file="progress.csv"):
+    # steps (T,) and values (n_seeds, T) of one column of each run's progress.csv (or eval.csv).
+    tables = [read_csv(SWEEPS / sweep / name / file) for name in names]
+    steps = tables[0]["step"]
+    assert all(np.array_equal(t["step"], steps) for t in tables)  # 200-step episodes: aligned
+    return steps.astype(int), np.stack([t[column] for t in tables])
+
+
+def band(values):
+    # Mean over seeds (axis 0) and the band: ±1 s.e. with >= 3 seeds, min-max with fewer.
+    values = np.asarray(values, dtype=float)
+    mean = values.mean(axis=0)
+    if len(values) >= 3:
+        se = values.std(axis=0, ddof=1) / np.sqrt(len(values))
+        return mean, mean - se, mean + se
+    return mean, values.min(axis=0), values.max(axis=0)
+
+
+def band_plot(ax, x, values, label, **style):
+    mean, low, high = band(values)
+    kind = "±1 s.e." if len(values) >= 3 else "min–max"
+    (line,) = ax.plot(x, mean, label=f"{label} (n={len(values)}, {kind})", **style)
+    ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    return line
+
+
+def std_error(values):
+    # The standard error of the mean of per-seed numbers (inf for a single seed).
+    values = np.asarray(values, dtype=float)
+    return values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else np.inf
+
+
+def mean_se(values):
+    # "mean ± s.e. (n=3)" of a few per-seed numbers, rounded for stable printouts.
+    values = np.asarray(values, dtype=float)
+    return f"{values.mean():8.1f} ± {std_error(values):5.1f} (n={len(values)})"
+
+
+# %%
+for sweep in FINISHED:
+    spec = tomllib.loads((SWEEPS / sweep / "spec.toml").read_text())  # the sweep's copy
+    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec["grid"].values())
+    print(
+        f"spec {spec['name']!r}: {spec['env']}, {spec['steps']} steps, grid {spec['grid']}, "
+        f"seeds {spec['seeds']}"
+    )
+    print(f"  finished runs read here: {len(FINISHED[sweep])} of {planned}")
+    command_file = SWEEPS / sweep / "COMMAND.txt"
+    if COMMAND_LINES[sweep]:
+        for line in command_file.read_text().splitlines()[: COMMAND_LINES[sweep]]:
+            print("  COMMAND.txt:", line)
+    else:
+        print("  COMMAND.txt: (the sweep had not started)")
+baseline = runs("pendulum_alpha", alpha="auto")
+print("baseline (automatic alpha, tau = 0.005, two critics, target entropy -1):", baseline)
+
+# %% [markdown]
+# ## 1. Entropy regularisation
+#
+# SAC maximises $\mathbb E\big[\sum_t \gamma^t (r_t + \alpha\,\mathcal H(\pi(\cdot\mid s_t)))\big]$.
+# The temperature $\alpha$ sets the exchange rate between reward and entropy: $\alpha = 0$ is
+# plain (deterministic-in-the-limit) actor-critic, large $\alpha$ pays the agent for acting
+# randomly. The automatic temperature (`alpha = "auto"`, starting at $\alpha = 1$) adjusts
+# $\log\alpha$ so that the policy's entropy tracks a target, $-\dim\mathcal A = -1$ nat here.
+#
+# Pendulum's rewards are between $-16.3$ and $0$ per step, and the entropy of a 1-D squashed
+# Gaussian is at most $\log 2 \approx 0.69$ nats (uniform on $[-1, 1]$), so $\alpha = 1$ is a
+# large but not overwhelming bonus near the bottom, and a dominant one near the top, where the
+# reward is close to 0.
+#
+# ### 1.1 Return
+
+# %%
+ALPHAS = [a for a in ["auto", 0.0, 0.05, 0.2, 1.0] if runs("pendulum_alpha", alpha=a)]
+alpha_rows = [
+    r for a in ALPHAS for r in eval_rows("pendulum_alpha", runs("pendulum_alpha", alpha=a))
+]
+fig, ax = plt.subplots(figsize=(8, 4.5))
+plot_bands(alpha_rows, group="alpha", ax=ax)
+ax.set_title(f"{ENV_NOTE}: evaluation return (5 deterministic episodes) by temperature")
+ax.set_xlabel("environment step")
+plt.show()
+
+# %%
+ALPHAS = [a for a in ["auto", 0.0, 0.05, 0.2, 1.0] if runs("pendulum_alpha", alpha=a)]
+alpha_rows = [
+    r for a in ALPHAS for r in eval_rows("pendulum_alpha", runs("pendulum_alpha", alpha=a))
+]
+LATE = (6000, 7000, 8000)  # "late return": the mean of the last three evaluations of a run
+
+
+def late_return(sweep, names):
+    # per run, the mean evaluation return over the steps in LATE
+    steps, values = stack(sweep, names, "mean_return", file="eval.csv")
+    return values[:, np.isin(steps, LATE)].mean(axis=1)
+
+
+late_by_alpha = {a: late_return("pendulum_alpha", runs("pendulum_alpha", alpha=a)) for a in ALPHAS}
+final_by_alpha = {
+    a: stack("pendulum_alpha", runs("pendulum_alpha", alpha=a), "mean_return", file="eval.csv")[1][
+        :, -1
+    ]
+    for a in ALPHAS
+}
+print("alpha   final return (step 8000)     late return (steps 6000-8000)")
+for a in ALPHAS:
+    print(f"{str(a):>5}  {mean_se(final_by_alpha[a])}  {mean_se(late_by_alpha[a])}")
+ranking = sorted(ALPHAS, key=lambda a: -late_by_alpha[a].mean())
+print("ranked by late return:", ranking)
+
+# %% [markdown]
+# Ranked by the late return (the mean of the evaluations at steps 6000–8000), the temperatures come out as `0.0` (−240), `auto` (−249), `0.2` (−272), `0.05` (−275), `1.0` (−296). On this small, dense-reward task **no entropy bonus at all does not hurt** the return — $\alpha = 0$ does at least as well as the automatic temperature within these seeds. Folklore says the bonus is needed to explore; Pendulum's reward is dense and its 1000 random warm-up steps already visit a good part of the state space, so there is little left to discover (section 1.4 measures it). $\alpha = 1$ is the worst. Near the top the reward for holding still is about 0, so the bonus of up to 0.69 per step for randomness is no longer small next to it: the soft objective tolerates a sloppier hold (section 1.2 shows its policy stays close to uniform).
+
+# %% [markdown]
+# ### 1.2 The temperature and the entropy during training
+#
+# `progress.csv` logs, for every training episode (200 steps), the mean over its updates of
+# $\alpha$ and of the single-sample entropy estimate $-\log\pi(\tilde a\mid s)$ on the batch. A
+# fixed $\alpha$ is a flat line; the automatic one starts at 1.
+
+# %%
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.3))
+steps, auto_alpha = stack("pendulum_alpha", runs("pendulum_alpha", alpha="auto"), "alpha")
+band_plot(ax1, steps, auto_alpha, "alpha=auto", color="C0")
+for k, a in enumerate(ALPHAS):
+    if a != "auto" and a > 0:
+        ax1.axhline(a, color=f"C{k}", ls=":", label=f"alpha={a} (fixed)")
+ax1.set_yscale("log")
+ax1.set_title(f"{ENV_NOTE}: temperature alpha")
+for k, a in enumerate(ALPHAS):
+    steps, entropy = stack("pendulum_alpha", runs("pendulum_alpha", alpha=a), "entropy")
+    band_plot(ax2, steps, entropy, f"alpha={a}", color=f"C{k}")
+ax2.axhline(-1, color="grey", ls="--", lw=1, label="target of alpha=auto (−1)")
+ax2.axhline(np.log(2), color="grey", ls=":", lw=1, label="uniform on [−1, 1] (log 2)")
+ax2.set_title(f"{ENV_NOTE}: policy entropy estimate −E[log π] (nats)")
+for ax in (ax1, ax2):
+    ax.set_xlabel("environment step")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+plt.show()
+
+# %%
+steps, auto_alpha = stack("pendulum_alpha", runs("pendulum_alpha", alpha="auto"), "alpha")
+first = np.isfinite(auto_alpha[0]).argmax()  # the first episode with updates
+print(
+    f"alpha=auto: {auto_alpha[:, first].mean():.3f} in the first episode with updates (step "
+    f"{steps[first]}), minimum {np.nanmin(auto_alpha, axis=1).mean():.3f}, "
+    f"{auto_alpha[:, -1].mean():.3f} at step {steps[-1]} (means over {len(auto_alpha)} seeds)"
+)
+final_entropy = {}
+for a in ALPHAS:
+    final_entropy[a] = stack("pendulum_alpha", runs("pendulum_alpha", alpha=a), "entropy")[1][:, -1]
+    print(
+        f"alpha={str(a):>4}: entropy in the last episode {final_entropy[a].mean():6.2f} nats "
+        f"(seeds: {np.round(final_entropy[a], 2).tolist()})"
+    )
+
+# %% [markdown]
+# The automatic temperature falls from 1 to about 0.23 by the end (mean over seeds), and the entropy of its policy approaches the target of −1 nat (last episode: −0.88). α is still falling at step 8000: in a run this short the temperature has not reached its equilibrium. With $\alpha = 0$ nothing holds the entropy up: it ends at −8.3 nats and the policy is nearly deterministic. That is below the floor of the Gaussian alone ($\log\sigma \ge -5$ gives $\tfrac12\log(2\pi e) - 5 \approx -3.6$): the mean has moved into tanh's saturation, where the squashed density of a narrow Gaussian piles up against $\pm 1$ and $-\log(1 - \tanh^2 u)$ makes $\log\pi$ very large — bang-bang torques, which is what swinging a pendulum up needs. With $\alpha = 1$ the policy stays close to uniform (0.035 nats, the maximum being $\log 2 = 0.69$). The fixed temperatures order the final entropies as their values do: the larger $\alpha$, the more random the policy.
+
+# %%
+fixed = [a for a in (0.0, 0.05, 0.2, 1.0) if a in final_entropy]
+ordered = all(final_entropy[a].mean() <= final_entropy[b].mean() for a, b in zip(fixed, fixed[1:]))
+assert auto_alpha[:, -1].mean() < 0.5 * auto_alpha[:, first].mean()  # alpha=auto falls
+assert abs(final_entropy["auto"].mean() - (-1.0)) < 0.5  # ... and tracks the target -1
+still_falling = bool(auto_alpha[:, -1].mean() < auto_alpha[:, -5].mean())
+print("alpha=auto still falling over its last 5 episodes:", still_falling)
+print("fixed alphas ordered by their final entropy:", ordered)
+assert ordered  # the sentence above says which
+assert still_falling
+assert final_entropy[0.0].mean() < final_entropy["auto"].mean()  # no bonus: less entropy
+
+# %% [markdown]
+# ### 1.3 The target entropy
+#
+# The automatic temperature needs a target $\bar{\mathcal H}$; the usual $-\dim\mathcal A$ is
+# $-1$ here. The sweep `pendulum_target_entropy` tries $0$ (more random) and $-3$ (more
+# deterministic), everything else as the baseline.
+
+# %%
+TARGETS = [
+    t for t in (0.0, -1.0, -3.0) if t == -1.0 or runs("pendulum_target_entropy", target_entropy=t)
+]
+
+
+def target_runs(t):
+    # -1 = -dim(A) is the baseline: pendulum_alpha's automatic-alpha runs
+    return setting_runs("pendulum_target_entropy", "target_entropy", t, baseline=-1.0)
+
+
+# %%
+target_rows = [r for t in TARGETS for r in eval_rows(*target_runs(t), target_entropy=t)]
+fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+plot_bands(target_rows, group="target_entropy", ax=ax[0])
+ax[0].set_title(f"{ENV_NOTE}: evaluation return")
+for k, t in enumerate(TARGETS):
+    steps, values = stack(*target_runs(t), "alpha")
+    band_plot(ax[1], steps, values, f"target {t}", color=f"C{k}")
+    steps, values = stack(*target_runs(t), "entropy")
+    band_plot(ax[2], steps, values, f"target {t}", color=f"C{k}")
+    ax[2].axhline(t, color=f"C{k}", ls=":", lw=1)
+ax[1].set_yscale("log")
+ax[1].set_title(f"{ENV_NOTE}: alpha (automatic)")
+ax[2].set_title(f"{ENV_NOTE}: entropy estimate (dotted: targets)")
+for a in ax:
+    a.set_xlabel("environment step")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=7)
+plt.show()
+
+# %%
+target_summary = {}
+print("target   late return                  final alpha   final entropy")
+for t in TARGETS:
+    late = late_return(*target_runs(t))
+    final_alpha = stack(*target_runs(t), "alpha")[1][:, -1]
+    final_ent = stack(*target_runs(t), "entropy")[1][:, -1]
+    target_summary[t] = (late, final_alpha, final_ent)
+    print(f"{t:6.1f}  {mean_se(late)}   {final_alpha.mean():9.4f}   {final_ent.mean():9.2f}")
+# Adam moves log(alpha) by at most about alpha_lr per update, so after U updates from alpha = 1
+# the temperature cannot be much below exp(-alpha_lr * U).
+sweep, names = target_runs(min(TARGETS))
+config = load_agent(SWEEPS / sweep / names[0])[1]
+updates = int(read_csv(SWEEPS / sweep / names[0] / "progress.csv")["updates"][-1])
+ALPHA_FLOOR = math.exp(-config.sac.alpha_lr * updates)
+print(
+    f"fastest possible fall: alpha_lr {config.sac.alpha_lr} x {updates} updates -> alpha >= "
+    f"about {ALPHA_FLOOR:.3f}; target {min(TARGETS)} ends at "
+    f"{target_summary[min(TARGETS)][1].mean():.3f}"
+)
+
+# %% [markdown]
+# At the end of training: target 0: α ≈ 0.84, entropy −0.039, target −1: α ≈ 0.23, entropy −0.88, target −3: α ≈ 0.15, entropy −1.2. Not every run's entropy has reached its target within 8000 steps. The lower the target, the lower the final α. Why has the target −3 not been reached? Its $\log\alpha$ falls along an almost straight line (middle panel): Adam moves $\log\alpha$ by about `alpha_lr` $= 3\cdot10^{-4}$ per update at most, so the 7000 updates of a run can bring α from 1 down to about 0.12 and no lower; this run ends at 0.15. The temperature is **rate-limited**, not at an equilibrium: a short run with a low target needs a larger `alpha_lr` or a smaller `initial_alpha`. By the late return the targets rank −3 (−248), −1 (−249), 0 (−288). The differences are within about two standard errors: with 3 seeds per target, this sweep cannot tell the targets apart on the return.
+
+# %%
+order = sorted(target_summary)  # targets in increasing order
+alpha_ordered = bool(np.all(np.diff([target_summary[t][1].mean() for t in order]) > 0))
+entropy_ordered = bool(np.all(np.diff([target_summary[t][2].mean() for t in order]) > 0))
+follows = all(abs(target_summary[t][2].mean() - t) < 0.5 for t in order)
+print(
+    "higher target -> higher final alpha:",
+    alpha_ordered,
+    "| higher final entropy:",
+    entropy_ordered,
+    "| entropy within 0.5 nat of its target:",
+    follows,
+)
+assert (alpha_ordered, follows) == (True, False)
+assert target_summary[min(TARGETS)][1].mean() < 1.5 * ALPHA_FLOOR  # rate-limited
+
+# %% [markdown]
+# ### 1.4 Exploration: how much of the state space does the policy visit?
+#
+# The folklore: the entropy bonus makes the agent explore. On Pendulum we can measure that
+# directly. Its state is $(\theta, \dot\theta) \in [-\pi, \pi) \times [-8, 8]$; cut that into a
+# $24 \times 24$ grid and count the fraction of cells the **stochastic** policy (the one that
+# collects the data during training) visits in 4 episodes of 200 steps from fixed start states.
+# We do it for every snapshot (every 1000 steps) of every run of the α sweep, with
+# `minisac.analysis.policy_rollouts` (seeded: the action noise comes from its own torch
+# generator). The reference line is the warm-up policy, uniform random actions, which collects
+# the first 1000 transitions of every run.
+#
+# (The maze of notebook 04 has no α sweep; there the question "does it explore?" is "does it
+# ever reach the goal?", which HER answers more directly.)
+
+# %%
+GRID = 24
+COVER_SEEDS = [500_000 + k for k in range(4)]  # start states: 4 seeded resets
+SNAP_STEPS = snapshot_steps(SWEEPS / "pendulum_alpha" / baseline[0])
+
+
+def visits(obs):
+    # (GRID, GRID) visit counts of (theta, theta_dot) from Pendulum observations (..., 3)
+    theta = np.arctan2(obs[..., 1], obs[..., 0]).ravel()
+    counts, _, _ = np.histogram2d(
+        theta, obs[..., 2].ravel(), bins=GRID, range=[[-np.pi, np.pi], [-8, 8]]
+    )
+    return counts
+
+
+def uniform_random_obs(seeds, steps=200):
+    import gymnasium as gym
+
+    out = []
+    for s in seeds:
+        env = gym.make(ENV_ID)
+        obs, _ = env.reset(seed=s)
+        env.action_space.seed(s)
+        trajectory = []
+        for _ in range(steps):
+            trajectory.append(obs)
+            obs, *_ = env.step(env.action_space.sample())
+        out.append(trajectory)
+    return np.asarray(out)
+
+
+RANDOM_COVERAGE = float((visits(uniform_random_obs(COVER_SEEDS)) > 0).mean())
+coverage = {}  # alpha -> (n_seeds, n_snapshots) fraction of cells visited
+early_visits = {}  # alpha -> visit counts of the first seed's snapshot at step 2000
+for a in ALPHAS:
+    per_run = []
+    for name in runs("pendulum_alpha", alpha=a):
+        row = []
+        for step in SNAP_STEPS:
+            agent, config = load_agent(SWEEPS / "pendulum_alpha" / name, step=step)
+            roll = policy_rollouts(agent, ENV_ID, COVER_SEEDS, 200, torch_seed=step)
+            counts = visits(roll["obs"])
+            row.append((counts > 0).mean())
+            if step == 2000 and a not in early_visits:
+                early_visits[a] = counts
+        per_run.append(row)
+    coverage[a] = np.array(per_run)
+print(f"fraction of the {GRID}x{GRID} (theta, theta_dot) grid visited in 4 episodes")
+print(f"  uniform random actions (warm-up): {RANDOM_COVERAGE:.3f}")
+print("  alpha   " + "  ".join(f"{s:>5}" for s in SNAP_STEPS) + "   mean")
+for a in ALPHAS:
+    print(
+        f"  {str(a):>5}   "
+        + "  ".join(f"{v:5.3f}" for v in coverage[a].mean(axis=0))
+        + f"   {coverage[a].mean():.3f}"
+    )
+
+# %%
+fig, ax = plt.subplots(figsize=(8, 4.2))
+for k, a in enumerate(ALPHAS):
+    band_plot(ax, SNAP_STEPS, coverage[a], f"alpha={a}", color=f"C{k}", marker="o", ms=3)
+ax.axhline(RANDOM_COVERAGE, color="grey", ls=":", label="uniform random actions")
+ax.set(
+    xlabel="snapshot (environment step)",
+    ylabel="fraction of cells visited",
+    title=f"{ENV_NOTE}: state coverage of the stochastic policy, 4 episodes",
+)
+ax.grid(alpha=0.3)
+ax.legend(fontsize=7)
+plt.show()
+
+fig, axes = plt.subplots(1, len(ALPHAS), figsize=(3.1 * len(ALPHAS), 3.2))
+for ax, a in zip(np.atleast_1d(axes), ALPHAS, strict=True):
+    ax.imshow(
+        np.log1p(early_visits[a]).T,
+        origin="lower",
+        extent=[-np.pi, np.pi, -8, 8],
+        aspect="auto",
+        cmap="viridis",
+    )
+    ax.set_title(f"alpha={a}, step 2000", fontsize=9)
+    ax.set_xlabel("θ (0 = upright)")
+np.atleast_1d(axes)[0].set_ylabel("dθ/dt")
+fig.suptitle(f"{ENV_NOTE}: where the stochastic policy goes (log visits, first seed)", fontsize=10)
+fig.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Averaged over all snapshots, the coverage ranks the temperatures as `1.0` (0.31), `auto` (0.28), `0.2` (0.23), `0.05` (0.23), `0.0` (0.19); at the early snapshot 2000 it is `1.0` 0.38, `auto` 0.35, `0.2` 0.24, `0.05` 0.21, `0.0` 0.18. Uniform random actions cover 0.48. Coverage **falls** as training goes on, for every temperature: a policy that has learned to swing up and balance spends most of its 200 steps near the top, so it visits fewer cells. Coverage therefore measures exploration and (lack of) competence at once; a fair comparison is at the same snapshot, early. No learned policy covers as much as the uniform random warm-up: the 1000 random steps every run starts with are already the most exploratory data it gets. $\alpha = 0$ covers the least, so the folklore holds in its direction: without an entropy bonus the stochastic policy collapses and explores less. It did not cost return here (section 1.1), because Pendulum has nothing hidden to find.
+
+# %%
+i2000 = SNAP_STEPS.index(2000)
+assert all(
+    coverage[a].mean(axis=0)[-1] < coverage[a].mean(axis=0)[i2000] for a in ALPHAS
+)  # coverage falls
+assert max(c.mean() for c in coverage.values()) < RANDOM_COVERAGE
+assert all(
+    coverage[a].mean() > coverage[0.0].mean() for a in ALPHAS if a != 0.0
+)  # alpha = 0 covers the least
+print("coverage claims checked:", len(ALPHAS), "temperatures")
+
+# %% [markdown]
+# ### 1.5 Robustness: a heavier pendulum, a noisy motor
+#
+# Maximum-entropy policies are said to be more robust: having been trained to do well while
+# acting randomly, they should tolerate perturbations. We take every run's **final** agent
+# (snapshot 8000) and evaluate its deterministic policy, 5 episodes each, from the same start
+# states as its own evaluations, under
+#
+# * **gravity** $g = 10$ (the training value), $12$ and $14$: `gym.make("Pendulum-v1", g=...)`,
+#   through `policy_rollouts(..., env_kwargs={"g": g})` (`minisac.train.run_episodes` and
+#   `evaluate` accept the same `env_kwargs`);
+# * **action noise**: Gaussian noise of standard deviation 0.3 and 0.6 (in $[-1, 1]$ units, i.e.
+#   0.6 and 1.2 N m) added to every action before it is clipped.
+#
+# At $g = 10$ without noise this must reproduce the last row of each run's `eval.csv` exactly.
+
+# %%
+CONDITIONS = {
+    "g=10": ({"g": 10.0}, 0.0),
+    "g=12": ({"g": 12.0}, 0.0),
+    "g=14": ({"g": 14.0}, 0.0),
+    "noise 0.3": ({}, 0.3),
+    "noise 0.6": ({}, 0.6),
+}
+robust = {}  # alpha -> {condition: (n_seeds,) mean return}
+for a in ALPHAS:
+    robust[a] = {c: [] for c in CONDITIONS}
+    for name in runs("pendulum_alpha", alpha=a):
+        agent, config = load_agent(SWEEPS / "pendulum_alpha" / name, step=SNAP_STEPS[-1])
+        eval_seeds = [config.seed + 100_000 + k for k in range(config.eval_episodes)]
+        for c, (kwargs, noise) in CONDITIONS.items():
+            roll = policy_rollouts(
+                agent,
+                ENV_ID,
+                eval_seeds,
+                200,
+                deterministic=True,
+                action_noise=noise,
+                env_kwargs=kwargs,
+                torch_seed=1,
+            )
+            robust[a][c].append(roll["rewards"].sum(axis=1).mean())
+        last = read_csv(SWEEPS / "pendulum_alpha" / name / "eval.csv")["mean_return"][-1]
+        assert math.isclose(robust[a]["g=10"][-1], last, rel_tol=1e-5)  # = eval.csv, step 8000
+    robust[a] = {c: np.array(v) for c, v in robust[a].items()}
+print("final agents, deterministic policy, mean return of 5 episodes (mean over seeds)")
+print("alpha  " + "".join(f"{c:>11}" for c in CONDITIONS) + "   worst drop from g=10")
+for a in ALPHAS:
+    values = [robust[a][c].mean() for c in CONDITIONS]
+    print(
+        f"{str(a):>5}  "
+        + "".join(f"{v:11.1f}" for v in values)
+        + f"   {min(values[1:]) - values[0]:9.1f}"
+    )
+
+# %%
+fig, ax = plt.subplots(figsize=(9, 4))
+width = 0.8 / len(ALPHAS)
+for k, a in enumerate(ALPHAS):
+    means = [robust[a][c].mean() for c in CONDITIONS]
+    spread = [band(robust[a][c][:, None])[1:] for c in CONDITIONS]
+    low = [m - s[0][0] for m, s in zip(means, spread, strict=True)]
+    high = [s[1][0] - m for m, s in zip(means, spread, strict=True)]
+    ax.bar(
+        np.arange(len(CONDITIONS)) + k * width,
+        means,
+        width,
+        yerr=[low, high],
+        capsize=2,
+        label=f"alpha={a} (n={len(robust[a]['g=10'])})",
+        color=f"C{k}",
+    )
+ax.set_xticks(np.arange(len(CONDITIONS)) + 0.4 - width / 2, list(CONDITIONS))
+ax.set_ylabel("return (mean over seeds; bars: ±1 s.e. or min–max)")
+ax.set_title(f"{ENV_NOTE}: final deterministic policies under changed gravity and action noise")
+ax.grid(alpha=0.3, axis="y")
+ax.legend(fontsize=7)
+plt.show()
+
+# %% [markdown]
+# Ranked by how little they lose under their hardest perturbation (the largest drop from $g = 10$), the temperatures come out as `0.05` (−212), `auto` (−283), `0.0` (−367), `0.2` (−421), `1.0` (−632). Head to head, the automatic temperature's policies beat those trained without an entropy bonus under 2 of the 4 perturbations (g=14, noise 0.6). The evidence is mixed: some perturbations favour the entropy bonus, others do not. The most random policy, $\alpha = 1$, loses the most: robustness does not grow with the temperature. With three seeds and five episodes per condition, read all of this as a weak signal.
+
+# %%
+wins = sum(robust["auto"][c].mean() > robust[0.0][c].mean() for c in list(CONDITIONS)[1:])
+assert wins == 2
+drop = {
+    a: min(robust[a][c].mean() for c in list(CONDITIONS)[1:]) - robust[a]["g=10"].mean()
+    for a in ALPHAS
+}
+assert min(drop, key=drop.get) == 1.0  # alpha = 1 loses the most
+print("robustness claims checked")
+
+# %% [markdown]
+# ## 2. Target networks
+#
+# The critic is trained towards $y = r + \gamma\,[\min_i \bar Q_i(s', a') - \alpha\log\pi(a'\mid
+# s')]$, where $\bar Q$ is a Polyak average of the critic, $\bar\theta \leftarrow (1-\tau)\bar\theta
+# + \tau\theta$ after every update. $\tau = 1$ means no target network: the critic chases its own
+# latest output. $\tau = 0.005$ is SAC's default (the target's memory is about $1/\tau = 200$
+# updates); $\tau = 0.0005$ makes it ten times slower (2000 updates, a quarter of this run).
+# Notebook 03 showed on the tabular oracle why a slow target steadies the regression and what it
+# costs in speed; here is the same trade on Pendulum.
+
+# %%
+TAUS = [t for t in (1.0, 0.005, 0.0005) if t == 0.005 or runs("pendulum_tau", tau=t)]
+
+
+def tau_runs(t):
+    # 0.005 is the baseline: pendulum_alpha's automatic-alpha runs
+    return setting_runs("pendulum_tau", "tau", t, baseline=0.005)
+
+
+# %%
+tau_rows = [r for t in TAUS for r in eval_rows(*tau_runs(t), tau=t)]
+fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+plot_bands(tau_rows, group="tau", ax=ax[0])
+ax[0].set_title(f"{ENV_NOTE}: evaluation return")
+for k, t in enumerate(TAUS):
+    steps, values = stack(*tau_runs(t), "q_mean")
+    band_plot(ax[1], steps, values, f"tau={t}", color=f"C{k}")
+    steps, values = stack(*tau_runs(t), "q_loss")
+    band_plot(ax[2], steps, values, f"tau={t}", color=f"C{k}")
+ax[1].set_title(f"{ENV_NOTE}: mean Q(s, a) on the batches")
+ax[2].set_yscale("log")
+ax[2].set_title(f"{ENV_NOTE}: critic loss")
+for a in ax:
+    a.set_xlabel("environment step")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=7)
+plt.show()
+
+# %%
+SOLVED = -400  # an evaluation above this swings up and holds (a random policy scores ~ -1200)
+tau_summary = {}
+print("tau      late return                first step above -400, per seed   worst late eval")
+for t in TAUS:
+    steps, values = stack(*tau_runs(t), "mean_return", file="eval.csv")
+    reached = [int(steps[row > SOLVED][0]) if (row > SOLVED).any() else None for row in values]
+    worst_late = values[:, np.isin(steps, LATE)].min()
+    q_loss = stack(*tau_runs(t), "q_loss")[1][:, -5:].mean(axis=1)  # last 5 episodes, per seed
+    q_mean = stack(*tau_runs(t), "q_mean")[1][:, -1]  # last episode, per seed
+    tau_summary[t] = {
+        "late": late_return(*tau_runs(t)),
+        "reached": reached,
+        "worst_late": worst_late,
+        "q_loss": q_loss,
+        "q_mean": q_mean,
+    }
+    print(f"{t:<7} {mean_se(tau_summary[t]['late'])}   {str(reached):<32}  {worst_late:8.1f}")
+print("tau      critic loss (last 5 episodes)   mean Q on the batches (last episode)")
+for t, s in tau_summary.items():
+    print(f"{t:<7} {s['q_loss'].mean():14.3g}   {s['q_mean'].mean():20.1f}")
+
+# %% [markdown]
+# Late return: τ = 1.0: −1000, τ = 0.005: −249, τ = 0.0005: −1700. Worst single evaluation at steps 6000–8000 (over all seeds): τ = 1.0: −1510, τ = 0.005: −284, τ = 0.0005: −1840. Mean first step above −400 (a seed that never got there counts as 9000): τ = 1.0: 9000, τ = 0.005: 6000, τ = 0.0005: 9000. The slow target ($\tau = 0.0005$) is the slowest to learn, as expected: the values it bootstraps from lag thousands of updates behind. None of its seeds gets above −400 within 8000 steps: its mean Q ends at −24.2, barely away from the initial 0, and its critic loss is tiny because it is fitting an almost constant target — a low critic loss is not a sign of a good critic. Without a target network ($\tau = 1$) the late return is clearly worse than with SAC's default, and the run is unstable: the critic chases its own output, its loss stays about 5.6 times the default's to the end, and no seed gets above −400. The mean Q on the batches ends at −551 without a target network, −103 with τ = 0.005 and −24.2 with τ = 0.0005: the faster the target, the sooner the critic's values move from their start at 0 towards the very negative soft values of this task (section 3 measures how far the default's critic lags behind them): a fast target buys speed with instability, a slow one stability with lag.
+
+# %%
+speed = {
+    t: np.mean([x if x is not None else 9000 for x in s["reached"]]) for t, s in tau_summary.items()
+}
+assert speed[0.0005] > speed[0.005]
+assert all(x is None for x in tau_summary[0.0005]["reached"])
+assert tau_summary[1.0]["late"].mean() < tau_summary[0.005]["late"].mean() - 50
+ratio = tau_summary[1.0]["q_loss"].mean() / tau_summary[0.005]["q_loss"].mean()
+assert round(ratio, 1) == 5.6  # the ratio in the text
+assert all(x is None for x in tau_summary[1.0]["reached"])
+q = {t: s["q_mean"].mean() for t, s in tau_summary.items()}
+assert q[1.0] < q[0.005] < q.get(0.0005, np.inf)  # faster target, lower Q
+print("target-network claims checked")
+
+# %% [markdown]
+# ## 3. Q-function stability: one critic against clipped double-Q
+#
+# Notebook 03 measured overestimation exactly, on a tabular MDP: a maximum (soft or hard) over
+# noisy, unbiased estimates is biased **up** (Jensen), bootstrapping compounds the bias, and the
+# minimum of two independent critics pulls it **down** — at small noise it overcorrects into an
+# underestimate. Here we measure the same quantity on the trained Pendulum agents, where there
+# is no oracle, by comparing the critic with the truth it is supposed to estimate:
+#
+# * for each snapshot (every 1000 steps) of the twin-critic runs (the baseline) and of the
+#   single-critic runs (`pendulum_critics`, `n_critics = 1`, everything else equal), roll the
+#   **stochastic** policy out from 8 seeded start states;
+# * every state $s_t$ of the first 200 steps (an ordinary episode's states) with the action $a_t$
+#   the policy took there is a test point: the critic says $Q(s_t, a_t)$ — the minimum over the
+#   two critics for the twin, its one critic for the single — and the rollout says the
+#   Monte-Carlo soft return $G_t = r_t + \sum_{k\ge1}\gamma^k\,[r_{t+k} - \alpha\log\pi(a_{t+k}\mid
+#   s_{t+k})]$ (`minisac.analysis.soft_returns`; like $Q$, it leaves out the current step's
+#   entropy);
+# * Pendulum's time limit would cut the return at step 200, so the rollouts are made with
+#   `max_episode_steps = 900`: every test point has at least 700 more steps, and the tail left
+#   out is at most $\gamma^{700}\max_t|r_t - \alpha\log\pi_t|/(1-\gamma)$ (printed below; under 2,
+#   against values in the hundreds). No bootstrap from the critic enters $G_t$.
+#
+# The bias is $\overline{Q - G}$ over the 1600 test points of a snapshot; $G_t$ is a one-sample
+# estimate, so single points are noisy, but their mean is not. `critic_vs_monte_carlo` does all
+# of this; it is short, read it in `minisac/analysis.py`.
+
+# %%
+BIAS_SEEDS = [700_000 + k for k in range(8)]
+critic_runs = {
+    "twin (min of 2)": ("pendulum_alpha", runs("pendulum_alpha", alpha="auto")),
+    "single": ("pendulum_critics", runs("pendulum_critics", n_critics=1)),
+}
+bias = {"twin (min of 2)": [], "twin, critic 1 alone": [], "single": []}  # (n_seeds, n_snapshots)
+tail, final_points = 0.0, {}
+for label, (sweep, names) in critic_runs.items():
+    for name in names:
+        rows = {label: []} | ({"twin, critic 1 alone": []} if label.startswith("twin") else {})
+        for step in SNAP_STEPS:
+            agent, config = load_agent(SWEEPS / sweep / name, step=step)
+            out = critic_vs_monte_carlo(
+                agent, ENV_ID, BIAS_SEEDS, start_steps=200, horizon=700, torch_seed=step
+            )
+            tail = max(tail, out["tail_bound"])
+            gap = out["q_min"] - out["mc"]
+            rows[label].append(gap.mean())
+            if label.startswith("twin"):
+                rows["twin, critic 1 alone"].append((out["q"][0] - out["mc"]).mean())
+            if step == SNAP_STEPS[-1] and label not in final_points:
+                final_points[label] = (out["mc"].ravel(), out["q_min"].ravel())
+        for k, v in rows.items():
+            bias[k].append(v)
+bias = {k: np.array(v) for k, v in bias.items()}
+print(f"largest possible tail left out of any G_t: {tail:.2f}")
+print("bias mean(Q - G) over seeds, per snapshot step")
+print("  step  " + "".join(f"{k:>22}" for k in bias))
+for j, step in enumerate(SNAP_STEPS):
+    print(
+        f"  {step:4d}  "
+        + "".join(f"{bias[k][:, j].mean():15.1f} ± {std_error(bias[k][:, j]):5.1f}" for k in bias)
+    )
+print("(mean ± s.e. over seeds)")
+print("seeds:", {k: len(v) for k, v in bias.items()})
+print(
+    "per seed, mean bias over snapshots 6000-8000:",
+    {k: np.round(v[:, -3:].mean(axis=1), 1).tolist() for k, v in bias.items()},
+)
+
+# %%
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.3))
+styles = {
+    "twin (min of 2)": dict(color="C0"),
+    "twin, critic 1 alone": dict(color="C0", ls=":"),
+    "single": dict(color="C3"),
+}
+for k, v in bias.items():
+    band_plot(ax1, SNAP_STEPS, v, k, marker="o", ms=3, **styles[k])
+ax1.axhline(0, color="grey", lw=1)
+ax1.set(
+    xlabel="snapshot (environment step)",
+    ylabel="mean of Q(s,a) − G (soft return)",
+    title=f"{ENV_NOTE}: bias of the critic at the policy's states",
+)
+ax1.grid(alpha=0.3)
+ax1.legend(fontsize=7)
+for k, (mc, q) in final_points.items():
+    ax2.scatter(mc, q, s=3, alpha=0.3, label=f"{k}, first seed", color=styles[k]["color"])
+low = min(min(mc.min(), q.min()) for mc, q in final_points.values())
+ax2.plot([low, 0], [low, 0], color="grey", lw=1, label="Q = G")
+ax2.set(
+    xlabel="Monte-Carlo soft return G",
+    ylabel="critic Q(s, a)",
+    title=f"{ENV_NOTE}: step {SNAP_STEPS[-1]}, every test point",
+)
+ax2.grid(alpha=0.3)
+ax2.legend(fontsize=7, markerscale=4)
+plt.show()
+
+# %% [markdown]
+# The first thing the measurement shows is not the one the folklore predicts: early in training **both** kinds of critic overestimate, by hundreds (snapshots up to 3000: twin 687, single 691). That cannot be the maximisation bias that the minimum removes, since twin and single show it alike. Pendulum's true soft values are large and negative (hundreds to over a thousand), the critics start near 0, and the regression towards a bootstrapped target closes that gap only gradually (the target inherits the optimism, about $1/(1-\gamma) = 100$ steps deep). The bias shrinks as the critics catch up and the policy improves. Over the last three snapshots (6000–8000) the single critic's bias averages −13.7 ± 2.7 and the twin minimum's 9.05 ± 23 (mean ± s.e. over seeds). The difference is within two standard errors: on Pendulum, at this scale, the measurement cannot separate one critic from two. Whatever maximisation bias notebook 03's mechanism adds here is small next to the learning lag and the seed-to-seed spread. Within the twin, the minimum is below critic 1 alone by construction, but only by 0.24 on average: notebook 03's downward pull of the minimum, $-\sigma/\sqrt\pi$ for independent errors, is small here because two critics trained on the same batches towards the same target make strongly correlated errors.
+
+# %%
+twin, single = bias["twin (min of 2)"], bias["single"]
+assert tail < 2.0  # the left-out tail is negligible
+assert np.all(twin <= bias["twin, critic 1 alone"] + 1e-9)  # min <= one member
+early = [j for j, s in enumerate(SNAP_STEPS) if s <= 3000]
+assert min(twin[:, early].mean(), single[:, early].mean()) > 100
+late = {k: v[:, -3:].mean(axis=1) for k, v in bias.items()}  # per seed
+gap = late["single"].mean() - late["twin (min of 2)"].mean()
+noise = 2 * max(std_error(late["single"]), std_error(late["twin (min of 2)"]))
+assert abs(gap) < noise
+print("critic claims checked")
+
+# %% [markdown]
+# ## 4. Quiz
+
+# %%
+quiz = Quiz(
+    [
+        Question(
+            "A SAC run with fixed α = 0 ends with a policy entropy estimate near −8 nats on a "
+            "1-D action. What has happened to the policy?",
+            [
+                "It has become nearly deterministic: nothing in the objective pays for "
+                "randomness, so σ shrank and the actions sit near the bounds ±1, where the "
+                "squashed density of a narrow Gaussian is extremely peaked",
+                "Negative entropy means the log-density estimate is broken",
+                "The policy has become uniform on [−1, 1]",
+                "α = 0 turns SAC into random search",
+            ],
+            answer=0,
+            explanations=[
+                "Right: with α = 0 the actor maximises Q alone, and a narrower Gaussian around "
+                "the best action is never worse. Differential entropy is negative for narrow "
+                "densities, and tanh's Jacobian −log(1 − tanh²u) pushes it far lower when the "
+                "mean is saturated.",
+                "Differential entropy of a continuous density can be any real number; a "
+                "narrow Gaussian has a negative one.",
+                "Uniform on [−1, 1] has the largest entropy, log 2 ≈ +0.69 nats.",
+                "With α = 0, SAC is an ordinary (off-policy) actor-critic; its actions follow "
+                "the critic, not chance.",
+            ],
+        ),
+        Question(
+            "The automatic temperature is given a target entropy of −3 instead of −1. What "
+            "changes?",
+            [
+                "α settles lower, so that the policy's entropy can fall to −3: a more "
+                "deterministic policy",
+                "α settles higher, to push the entropy up to −3",
+                "Nothing: the target only rescales the temperature loss",
+                "The critic's targets stop including the entropy",
+            ],
+            answer=0,
+            explanations=[
+                "Right: the temperature loss raises α while the entropy is below the target and "
+                "lowers it while above; a lower target is held by a lower α.",
+                "−3 is below −1: reaching it means less entropy, which needs less pay for "
+                "entropy, not more.",
+                "The target sets where the temperature loss's gradient changes sign, so it "
+                "decides the equilibrium α.",
+                "The critic's target always contains −α log π; only the value of α changes.",
+            ],
+        ),
+        Question(
+            "With τ = 1, what does the critic bootstrap from?",
+            [
+                "From itself, as it is right now: there is no separate target network",
+                "From a copy frozen at the start of training",
+                "From the Monte-Carlo return of the episode",
+                "From the minimum over all past critics",
+            ],
+            answer=0,
+            explanations=[
+                "Right: θ̄ ← (1 − τ) θ̄ + τ θ with τ = 1 is θ̄ = θ; minisac then skips the copy "
+                "and uses the critic in the target.",
+                "That would be τ = 0, which minisac refuses: the target would never learn.",
+                "SAC's targets always bootstrap from a critic; Monte-Carlo returns are what "
+                "section 3 compares the critic against.",
+                "Polyak averaging is an exponential moving average of the weights, not a "
+                "minimum over time.",
+            ],
+        ),
+        Question(
+            "On a task whose rewards are all negative, a freshly trained critic's Q lies far "
+            "above the Monte-Carlo soft return early in training, for one critic and for two "
+            "alike. Which explanation fits best?",
+            [
+                "The critics start near 0 while the true values are in the hundreds below "
+                "zero, and bootstrapping closes that gap only gradually",
+                "The minimum of two critics always overestimates",
+                "The Monte-Carlo returns were cut at 200 steps",
+                "The entropy term is counted twice in Q",
+            ],
+            answer=0,
+            explanations=[
+                "Right: an optimistic start on a task with only negative rewards looks like "
+                "overestimation until the regression catches up; the maximisation bias of "
+                "notebook 03 is what can separate one critic from two on top of it.",
+                "In notebook 03 the minimum overcorrects into an underestimate; it does not "
+                "create an upward bias.",
+                "A return cut short would miss negative rewards and so make G too HIGH, not "
+                "too low; section 3's rollouts run 700 steps past every test point anyway.",
+                "Q and G both leave out the current step's entropy and include every later "
+                "one: the same convention.",
+            ],
+        ),
+    ],
+    title="Notebook 06: what makes SAC work",
+    shuffle=6,
+)
+quiz.show()
+
+# %% [markdown]
+# The feedback a student would see for option A of question 3:
+
+# %%
+print(quiz.check(2, 0))
