@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from minisac.train import read_csv
+from minisac.runio import read_csv
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:

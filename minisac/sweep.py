@@ -60,8 +60,9 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+from minisac.runio import git_commit, read_csv
 from minisac.sac import SACConfig, parse_alpha
-from minisac.train import TrainConfig, git_commit, read_csv, train
+from minisac.train import TrainConfig, train
 
 TOP_LEVEL_KEYS = ["name", "env", "steps", "seeds", "out", "base", "grid"]
 EVAL_COLUMNS = ["step", "mean_return", "std_return", "success_rate"]  # copied from eval.csv

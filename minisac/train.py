@@ -1,41 +1,41 @@
 """Training and evaluation loops, with run folders that can be resumed exactly.
 
-A run folder holds::
+The run folder's files are described in :mod:`minisac.runio`. :func:`train` reads as the SAC
+paper's Algorithm 1 with bookkeeping around it::
 
-    config.json      every setting, package version, git commit, command line, date
-    COMMAND.txt      the command line, seed, git commit and date, for people (a line per resume)
-    progress.csv     one row per finished training episode (losses averaged over its updates)
-    eval.csv         one row per evaluation (deterministic actions tanh(mean))
-    checkpoint.pt    agent + optimisers + RNG states + counters (written at episode ends)
-    buffer.pt        the replay buffer, only with ``save_buffer=True``
-    snapshots/       step_0010000.pt, ...: the agent's networks (no optimiser state) every
-                     ``snapshot_every`` steps, to analyse training after it; see ``load_agent``
+    run = _open_run(...)              # a fresh run, or one restored from its checkpoint
+    while run.step < steps:
+        done = _act_and_step(run)     # one environment step into the replay buffer
+        _learn(run)                   # updates_per_step SAC updates, once warm-up is over
+        _scheduled_work(run)          # evaluations and snapshots that fall on this step
+        if done:
+            _end_episode(run, ...)    # a progress.csv row; a checkpoint when one is due
+            obs = env.reset()
 
 **Exact resume.** Checkpoints are written at episode boundaries (after the last transition of
 an episode is stored, before the next reset), so the environment's only state is its random
 generator, which the checkpoint stores. Resuming restores the agent, the optimisers, the numpy
 and torch generators and (with ``save_buffer``) the buffer, truncates the CSVs to the
 checkpoint's step, and continues exactly as the uninterrupted run would (same machine and
-thread count). SIGINT asks the run to stop at the end of the current episode with a checkpoint;
-a second SIGINT stops at once (the last checkpoint remains). Only ``time_s`` differs between
-two identical runs.
+thread count: ``config.json`` records both). SIGINT asks the run to stop at the end of the
+current episode with a checkpoint; a second SIGINT stops at once (the last checkpoint remains).
+Only ``time_s`` differs between two identical runs.
+
+**Random numbers.** ``torch.manual_seed(seed)`` seeds the network initialisation and the
+policy's samples; ``numpy.random.default_rng(seed)`` draws the warm-up actions and the
+minibatches; the environment's first reset takes ``seed``.
 """
 
 from __future__ import annotations
 
-import csv
-import datetime
-import importlib.metadata
 import json
-import os
-import shlex
 import signal
-import subprocess
 import sys
 import time
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -43,7 +43,38 @@ import torch
 from minisac.buffer import ReplayBuffer
 from minisac.distributions import ActionBounds
 from minisac.envs import check_env_id, goal_reward_function, make_env
+from minisac.runio import (
+    BUFFER,
+    CHECKPOINT,
+    CsvLog,
+    atomic_save,
+    config_record,
+    find_results_dir,
+    read_csv,
+    snapshot_path,
+    snapshot_steps,
+    truncate_csv,
+    write_command_file,
+    write_config,
+)
 from minisac.sac import SAC, NonFiniteLossError, SACConfig
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+    from tqdm import tqdm
+
+# The notebooks import these run-folder helpers from here; they live in minisac.runio.
+__all__ = [
+    "TrainConfig",
+    "evaluate",
+    "find_results_dir",
+    "load_agent",
+    "read_csv",
+    "run_episodes",
+    "snapshot_path",
+    "snapshot_steps",
+    "train",
+]
 
 PROGRESS_FIELDS = [
     "step",
@@ -67,7 +98,11 @@ EVAL_SEED_OFFSET = 100_000  # evaluation episodes use seed + this, never the tra
 
 @dataclass
 class TrainConfig:
-    """Everything a run needs. ``sac`` holds the agent's hyper-parameters."""
+    """Everything a run needs. ``sac`` holds the agent's hyper-parameters.
+
+    ``torch_threads`` defaults to 1 so that runs started from Python (notebooks, sweeps) are
+    single-threaded; the command line's default is :func:`minisac.machine.default_threads`.
+    """
 
     env_id: str
     steps: int
@@ -91,18 +126,15 @@ class TrainConfig:
         self.validate()
 
     def validate(self) -> None:
+        """Raise ValueError, naming the setting, unless every field is in range."""
         for name in ("steps", "eval_episodes", "checkpoint_every", "torch_threads", "her_k"):
             value = getattr(self, name)
             if not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}.")
-        if not isinstance(self.eval_every, int | np.integer) or self.eval_every < 0:
-            raise ValueError(
-                f"eval_every must be >= 0 (0 = only at the end), got {self.eval_every}."
-            )
-        if not isinstance(self.snapshot_every, int | np.integer) or self.snapshot_every < 0:
-            raise ValueError(
-                f"snapshot_every must be >= 0 (0 = no snapshots), got {self.snapshot_every}."
-            )
+        for name, zero in (("eval_every", "only at the end"), ("snapshot_every", "no snapshots")):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0 (0 = {zero}), got {value!r}.")
         if not isinstance(self.seed, int | np.integer) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}.")
         check_env_id(self.env_id)
@@ -112,26 +144,8 @@ class TrainConfig:
 
 
 # ----------------------------------------------------------------------------------------------
-# Small helpers
+# Environment random state (what a checkpoint needs to resume an environment exactly)
 # ----------------------------------------------------------------------------------------------
-def package_version() -> str | None:
-    try:
-        return importlib.metadata.version("minisac")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-
-
-def git_commit() -> str | None:
-    try:
-        root = Path(__file__).resolve().parent.parent
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5
-        )
-        return out.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
 def _env_generators(env) -> list:
     """The numpy generators that drive an env's resets (the env and any inner env)."""
     base = env.unwrapped
@@ -143,6 +157,7 @@ def _env_generators(env) -> list:
 
 
 def env_rng_state(env) -> list:
+    """The bit-generator states of :func:`_env_generators` (None where not yet seeded)."""
     return [
         None if g._np_random is None else g._np_random.bit_generator.state
         for g in _env_generators(env)
@@ -150,63 +165,12 @@ def env_rng_state(env) -> list:
 
 
 def set_env_rng_state(env, states: list) -> None:
+    """Put back states taken by :func:`env_rng_state`."""
     for g, state in zip(_env_generators(env), states, strict=True):
         if state is not None:
             gen = np.random.Generator(np.random.PCG64())
             gen.bit_generator.state = state
             g._np_random = gen
-
-
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def _truncate_csv(path: Path, fields: list[str], max_step: int) -> None:
-    """Keep the header and the rows with step <= max_step (used when resuming)."""
-    rows = []
-    if path.exists():
-        with path.open() as f:
-            rows = [r for r in csv.DictReader(f) if int(r["step"]) <= max_step]
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-class CsvLog:
-    def __init__(self, path: Path, fields: list[str]) -> None:
-        new = not path.exists()
-        self.file = path.open("a", newline="")
-        self.writer = csv.DictWriter(self.file, fieldnames=fields)
-        if new:
-            self.writer.writeheader()
-
-    def write(self, row: dict) -> None:
-        self.writer.writerow({k: _fmt(v) for k, v in row.items()})
-        self.file.flush()
-
-    def close(self) -> None:
-        self.file.close()
-
-
-def _fmt(value):
-    if isinstance(value, float):
-        return repr(value)
-    return value
-
-
-def read_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """A CSV written by the trainer as a dict of float arrays (empty cells -> nan)."""
-    with Path(path).open() as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return {}
-    return {
-        k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
-        for k in rows[0]
-    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -280,38 +244,12 @@ def _write_video(path: str, frames: list, fps: int) -> None:
         ) from err
 
 
-def find_results_dir(start: str | Path | None = None) -> Path:
-    """The course's ``results/`` folder: the nearest one in ``start`` (default: cwd) or above.
-
-    Notebooks run in ``notebooks/``, so this finds ``results/`` beside it, in a clone of the
-    course or in any copy of it.
-    """
-    start = Path.cwd() if start is None else Path(start)
-    for folder in [start, *start.resolve().parents]:
-        if (folder / "results").is_dir():
-            return folder / "results"
-    raise FileNotFoundError(
-        f"no results/ folder in {start} or above it: open the notebook from the course's "
-        f"notebooks/ folder (the shipped runs live in results/ beside it)."
-    )
-
-
-def snapshot_path(run_dir: str | Path, step: int) -> Path:
-    """Where the snapshot of ``run_dir`` at ``step`` lives (``snapshot_every`` runs only)."""
-    return Path(run_dir) / "snapshots" / f"step_{step:07d}.pt"
-
-
-def snapshot_steps(run_dir: str | Path) -> list[int]:
-    """The steps at which ``run_dir`` holds snapshots, in increasing order."""
-    return sorted(int(p.stem.removeprefix("step_")) for p in Path(run_dir).glob("snapshots/*.pt"))
-
-
 def load_agent(
     run_dir: str | Path, device: str = "cpu", step: int | None = None
 ) -> tuple[SAC, TrainConfig]:
     """The agent saved in ``run_dir/checkpoint.pt`` (or its snapshot at ``step``) and the config."""
     run_dir = Path(run_dir)
-    ckpt_path = run_dir / "checkpoint.pt" if step is None else snapshot_path(run_dir, step)
+    ckpt_path = run_dir / CHECKPOINT if step is None else snapshot_path(run_dir, step)
     if step is not None and not ckpt_path.exists():
         steps = snapshot_steps(run_dir)
         raise ValueError(
@@ -357,7 +295,7 @@ def evaluate(
 
 
 # ----------------------------------------------------------------------------------------------
-# Training
+# Training: the state one call of train() advances
 # ----------------------------------------------------------------------------------------------
 class _StopRequest:
     """SIGINT handler: the first Ctrl-C stops at the next episode end, the second at once."""
@@ -384,38 +322,358 @@ class _StopRequest:
             signal.signal(signal.SIGINT, self.previous)
 
 
-def _config_record(config: TrainConfig, command: list[str] | None) -> dict:
+@dataclass(eq=False)
+class _EpisodeTally:
+    """What one training episode adds up: its progress.csv row.
+
+    The update statistics are summed as 0-d tensors on the agent's device, so logging costs no
+    host-device sync per update; they become floats once, at the episode's end.
+    """
+
+    device: torch.device
+    ret: float = 0.0
+    length: int = 0
+    success: bool = False
+    updates: int = 0
+    sums: dict[str, torch.Tensor] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.sums = {k: torch.zeros((), device=self.device) for k in STAT_KEYS}
+
+    def add_step(self, reward: float, info: dict) -> None:
+        self.ret += float(reward)
+        self.length += 1
+        self.success = self.success or bool(info.get("success", info.get("is_success", False)))
+
+    def add_update(self, stats: dict[str, torch.Tensor]) -> None:
+        self.updates += 1
+        for k in STAT_KEYS:
+            self.sums[k] += stats[k]
+
+    def means(self) -> dict[str, float | str]:
+        """Each statistic averaged over the episode's updates ("" when it had none)."""
+        return {k: float(self.sums[k]) / self.updates if self.updates else "" for k in STAT_KEYS}
+
+
+@dataclass(eq=False)
+class _Run:
+    """Everything :func:`train` advances: the objects, the counters and the open log files.
+
+    ``rng`` draws the warm-up actions and the minibatches; torch's global generator (seeded
+    once, before the agent is built) draws the initial weights and the policy's samples.
+    """
+
+    config: TrainConfig
+    run_dir: Path
+    env: gym.Env
+    bounds: ActionBounds
+    agent: SAC
+    buffer: ReplayBuffer
+    rng: np.random.Generator
+    tally: _EpisodeTally
+    obs: np.ndarray | None = None
+    step: int = 0
+    episode: int = 0
+    updates: int = 0
+    start_step: int = 0  # the step this session started at (0 unless resumed)
+    t0: float = 0.0  # perf_counter() at step 0, as if the run had never stopped
+    next_checkpoint: int = 0
+    last_eval: dict | None = None
+    progress: CsvLog | None = None
+    evals: CsvLog | None = None
+    bar: tqdm | None = None
+
+    def seconds(self) -> float:
+        """Training seconds so far, summed over sessions."""
+        return time.perf_counter() - self.t0
+
+    def close(self) -> None:
+        for resource in (self.progress, self.evals, self.bar, self.env):
+            if resource is not None:
+                resource.close()
+
+
+def _build_run(config: TrainConfig) -> _Run:
+    """The environment, the agent (seeded initial weights), the buffer and the generator."""
+    env = make_env(config.env_id, seed=None, **config.env_kwargs)
+    if config.her and env.goal_layout is None:
+        raise ValueError(
+            f"--her needs a goal environment (Dict observation with achieved_goal and "
+            f"desired_goal); {config.env_id} has a {env.observation_space}. Drop --her."
+        )
+    obs_dim = int(env.observation_space.shape[0])
+    act_dim = int(env.action_space.shape[0])
+    bounds = ActionBounds.from_space(env.action_space)
+    torch.manual_seed(config.seed)  # network initialisation and policy sampling
+    agent = SAC(obs_dim, act_dim, config.sac)
+    buffer = ReplayBuffer(
+        min(config.sac.buffer_size, config.steps),
+        obs_dim,
+        act_dim,
+        goal_layout=env.goal_layout if config.her else None,
+        compute_reward=goal_reward_function(env) if config.her else None,
+        her_k=config.her_k,
+    )
+    rng = np.random.default_rng(config.seed)  # warm-up actions and minibatch sampling
+    return _Run(
+        config, Path(config.out), env, bounds, agent, buffer, rng, _EpisodeTally(agent.device)
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Training: start or restore
+# ----------------------------------------------------------------------------------------------
+def _check_run_folder(run_dir: Path, resume: bool) -> None:
+    """Refuse to resume without a checkpoint, or to start over an existing run."""
+    ckpt_path = run_dir / CHECKPOINT
+    if resume and not ckpt_path.exists():
+        raise ValueError(f"--resume: {ckpt_path} does not exist; start the run without --resume.")
+    if not resume and (run_dir / "progress.csv").exists():
+        raise ValueError(
+            f"{run_dir} already holds a run; pass --resume to continue it or choose a new --out."
+        )
+
+
+def _start_fresh(run: _Run) -> None:
+    """Seed the first reset and the action space with the run's seed."""
+    run.obs, _ = run.env.reset(seed=run.config.seed)
+    run.env.action_space.seed(run.config.seed)
+
+
+def _restore(run: _Run) -> bool:
+    """Continue from ``checkpoint.pt``; returns whether the replay buffer came back too.
+
+    Restores the agent and its optimisers, the counters, the numpy, torch and environment
+    generators and, when saved, the buffer; truncates the CSVs to the checkpoint's step.
+    """
+    config, run_dir = run.config, run.run_dir
+    ckpt = torch.load(run_dir / CHECKPOINT, map_location=config.sac.device, weights_only=False)
+    if ckpt["config"]["env_id"] != config.env_id or ckpt["config"]["seed"] != config.seed:
+        raise ValueError(
+            f"{run_dir / CHECKPOINT} is a run of {ckpt['config']['env_id']} seed "
+            f"{ckpt['config']['seed']}; resume it with the same --env and --seed."
+        )
+    run.agent.load_state_dict(ckpt["agent"])
+    run.step, run.episode, run.updates = ckpt["step"], ckpt["episode"], ckpt["updates"]
+    run.t0 = -ckpt["time_s"]  # seconds already trained; _open_run adds the clock
+    run.rng.bit_generator.state = ckpt["numpy_rng"]
+    torch.set_rng_state(ckpt["torch_rng"])
+    set_env_rng_state(run.env, ckpt["env_rng"])
+    restored = bool(ckpt.get("buffer_saved")) and (run_dir / BUFFER).exists()
+    if restored:
+        run.buffer.load_state_dict(torch.load(run_dir / BUFFER, weights_only=False))
+    else:
+        warnings.warn(
+            f"{run_dir} has no saved replay buffer (train with --save-buffer to keep it): "
+            f"resuming at step {run.step} with an empty buffer, so updates wait for "
+            f"{config.sac.batch_size} new transitions and the run will not match an "
+            f"uninterrupted one exactly.",
+            stacklevel=4,  # the caller of train()
+        )
+    truncate_csv(run_dir / "progress.csv", PROGRESS_FIELDS, run.step)
+    truncate_csv(run_dir / "eval.csv", EVAL_FIELDS, run.step)
+    run.obs, _ = run.env.reset()
+    return restored
+
+
+def _open_run(config: TrainConfig, resume: bool, command: list[str] | None) -> _Run:
+    """Build or restore the run, record how it was made, and open its logs."""
+    if config.out is None:
+        raise ValueError("config.out must name the run folder.")
+    torch.set_num_threads(config.torch_threads)
+    run_dir = Path(config.out)
+    _check_run_folder(run_dir, resume)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    run = _build_run(config)
+    if resume:
+        buffer_restored = _restore(run)
+    else:
+        _start_fresh(run)
+        buffer_restored = False
+    record = config_record(config.to_dict(), command)
+    write_config(run_dir, record)
+    resumed_at = run.step if resume else None
+    write_command_file(run_dir / "COMMAND.txt", record, resumed_at, buffer_restored)
+    run.progress = CsvLog(run_dir / "progress.csv", PROGRESS_FIELDS)
+    run.evals = CsvLog(run_dir / "eval.csv", EVAL_FIELDS)
+    run.start_step = run.step
+    run.t0 += time.perf_counter()
+    run.next_checkpoint = _next_multiple(run.step, config.checkpoint_every)
+    run.bar = _progress_bar(config, run.step)
+    return run
+
+
+def _next_multiple(step: int, every: int) -> int:
+    """The first multiple of ``every`` after ``step``."""
+    return (step // every + 1) * every
+
+
+def _progress_bar(config: TrainConfig, step: int) -> tqdm | None:
+    """A tqdm bar starting at ``step`` (by default only when stderr is a terminal), or None."""
+    show = config.progress_bar if config.progress_bar is not None else sys.stderr.isatty()
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=config.steps, initial=step, unit="step", dynamic_ncols=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# Training: the pieces of one step
+# ----------------------------------------------------------------------------------------------
+def _act_and_step(run: _Run) -> bool:
+    """Act, step the environment, store the transition; returns whether the episode ended.
+
+    Uniform random actions in [-1, 1] during the warm-up (``learning_starts`` steps), then
+    samples from π. ``terminated`` and ``truncated`` are stored apart: only ``terminated``
+    stops bootstrapping.
+    """
+    if run.step < run.config.sac.learning_starts:
+        action = run.rng.uniform(-1.0, 1.0, size=run.agent.act_dim).astype(np.float32)
+    else:
+        action = run.agent.act(run.obs)
+    next_obs, reward, terminated, truncated, info = run.env.step(run.bounds.to_env(action))
+    run.buffer.add(run.obs, action, reward, next_obs, terminated, truncated)
+    run.obs = next_obs
+    run.step += 1
+    run.tally.add_step(reward, info)
+    return terminated or truncated
+
+
+def _learn(run: _Run) -> None:
+    """``updates_per_step`` SAC updates on minibatches, once warm-up is over and a batch fits."""
+    cfg = run.config.sac
+    if run.step < cfg.learning_starts or len(run.buffer) < cfg.batch_size:
+        return
+    for _ in range(cfg.updates_per_step):
+        batch = run.buffer.sample(cfg.batch_size, run.rng, run.agent.device)
+        try:
+            stats = run.agent.update(batch, return_floats=False)
+        except NonFiniteLossError as err:
+            raise _report_non_finite(run, err) from err
+        run.updates += 1
+        run.tally.add_update(stats)
+
+
+def _report_non_finite(run: _Run, err: NonFiniteLossError) -> RuntimeError:
+    """Save the state and a report of a non-finite loss; returns the error to raise."""
+    nonfinite_ckpt = run.run_dir / "checkpoint_nonfinite.pt"
+    atomic_save(_checkpoint_state(run), nonfinite_ckpt)
+    report = {"step": run.step, "update": run.updates, **err.report}
+    (run.run_dir / "nonfinite.json").write_text(json.dumps(report, indent=2))
+    return RuntimeError(
+        f"non-finite loss at step {run.step} (update {run.updates}): {err}. "
+        f"Batch statistics: {json.dumps(err.report['batch'])}. Saved "
+        f"{nonfinite_ckpt} and nonfinite.json."
+    )
+
+
+def _scheduled_work(run: _Run) -> None:
+    """The evaluation and snapshot that fall on this step, and the progress bar's tick."""
+    config = run.config
+    if config.eval_every and run.step % config.eval_every == 0:
+        run.last_eval = _evaluate(run)
+    if config.snapshot_every and run.step % config.snapshot_every == 0:
+        _save_snapshot(run)
+    if run.bar is not None:
+        run.bar.update(1)
+
+
+def _end_episode(run: _Run, checkpoint: bool) -> None:
+    """Write the episode's progress.csv row, start a new tally, checkpoint when due.
+
+    A checkpoint is due every ``checkpoint_every`` steps (at the first episode end at or after
+    each multiple) and whenever ``checkpoint`` is true (a stop was asked for).
+    """
+    run.episode += 1
+    row = {
+        "step": run.step,
+        "time_s": round(run.seconds(), 3),
+        "episode": run.episode,
+        "episode_return": run.tally.ret,
+        "episode_length": run.tally.length,
+        "success": int(run.tally.success) if run.env.goal_layout is not None else "",
+        "updates": run.updates,
+        **run.tally.means(),
+    }
+    run.progress.write(row)
+    if run.bar is not None:
+        run.bar.set_postfix(ret=f"{run.tally.ret:.4g}")
+    run.tally = _EpisodeTally(run.agent.device)
+    if run.step >= run.next_checkpoint or checkpoint:
+        _save_checkpoint(run)
+        run.next_checkpoint = _next_multiple(run.step, run.config.checkpoint_every)
+
+
+# ----------------------------------------------------------------------------------------------
+# Training: evaluation, checkpoints, snapshots
+# ----------------------------------------------------------------------------------------------
+def _evaluate(run: _Run) -> dict:
+    """Deterministic evaluation episodes (seeds seed + EVAL_SEED_OFFSET + i): an eval.csv row."""
+    config = run.config
+    result = run_episodes(
+        run.agent,
+        config.env_id,
+        config.eval_episodes,
+        config.seed + EVAL_SEED_OFFSET,
+        config.env_kwargs,
+    )
+    row = {"step": run.step, "time_s": round(run.seconds(), 3)}
+    row.update({k: result[k] for k in EVAL_FIELDS[2:]})
+    run.evals.write(row)
+    return result
+
+
+def _checkpoint_state(run: _Run) -> dict:
+    """Everything a resume needs except the buffer (see the module docstring)."""
     return {
-        **config.to_dict(),
-        "minisac_version": package_version(),
-        "torch_version": torch.__version__,
-        "git_commit": git_commit(),
-        "command": command if command is not None else sys.argv,
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "config": run.config.to_dict(),
+        "obs_dim": run.agent.obs_dim,
+        "act_dim": run.agent.act_dim,
+        "agent": run.agent.state_dict(),
+        "step": run.step,
+        "episode": run.episode,
+        "updates": run.updates,
+        "time_s": run.seconds(),
+        "numpy_rng": run.rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(),
+        "env_rng": env_rng_state(run.env),
+        "buffer_saved": run.config.save_buffer,
     }
 
 
-def _write_command_file(
-    path: Path, record: dict, resumed_at: int | None, buffer_restored: bool = False
-) -> None:
-    """COMMAND.txt: how the run was made, for a person reading results/ (config.json has all).
-
-    A resume appends one line that also says whether the replay buffer came back with it.
-    """
-    lines = [
-        shlex.join(str(part) for part in record["command"]),
-        f"seed: {record['seed']}",
-        f"git commit: {record['git_commit']}",
-        f"date: {record['date']}",
-    ]
-    if resumed_at is None or not path.exists():
-        path.write_text("\n".join(lines) + "\n")
-    else:
-        with path.open("a") as f:
-            buffer = "buffer: restored" if buffer_restored else "buffer: empty (none saved)"
-            f.write(f"resumed at step {resumed_at}: " + "; ".join([*lines, buffer]) + "\n")
+def _save_checkpoint(run: _Run) -> None:
+    """Write checkpoint.pt (and buffer.pt with ``save_buffer``), each atomically."""
+    atomic_save(_checkpoint_state(run), run.run_dir / CHECKPOINT)
+    if run.config.save_buffer:
+        atomic_save(run.buffer.state_dict(), run.run_dir / BUFFER)
 
 
+def _save_snapshot(run: _Run) -> None:
+    """The agent's networks (no optimiser state) at this step, in snapshots/."""
+    path = snapshot_path(run.run_dir, run.step)
+    path.parent.mkdir(exist_ok=True)
+    snapshot = {
+        "config": run.config.to_dict(),
+        "obs_dim": run.agent.obs_dim,
+        "act_dim": run.agent.act_dim,
+        "step": run.step,
+        "agent": run.agent.network_state_dict(),
+    }
+    atomic_save(snapshot, path)
+
+
+def _finish(run: _Run) -> None:
+    """A final evaluation (unless one fell on the last step) and the final checkpoint."""
+    config = run.config
+    if run.last_eval is None or not config.eval_every or run.step % config.eval_every:
+        run.last_eval = _evaluate(run)
+    _save_checkpoint(run)
+
+
+# ----------------------------------------------------------------------------------------------
+# Training: the loop
+# ----------------------------------------------------------------------------------------------
 def train(
     config: TrainConfig,
     resume: bool = False,
@@ -431,221 +689,30 @@ def train(
         stop_after: stop (with a checkpoint) at the first episode end at or after this step;
             the tests use it to simulate an interruption.
     """
-    if config.out is None:
-        raise ValueError("config.out must name the run folder.")
-    torch.set_num_threads(config.torch_threads)
-    run_dir = Path(config.out)
-    ckpt_path = run_dir / "checkpoint.pt"
-    if resume and not ckpt_path.exists():
-        raise ValueError(f"--resume: {ckpt_path} does not exist; start the run without --resume.")
-    if not resume and (run_dir / "progress.csv").exists():
-        raise ValueError(
-            f"{run_dir} already holds a run; pass --resume to continue it or choose a new --out."
-        )
-    run_dir.mkdir(parents=True, exist_ok=True)
-
-    # Environment, agent, buffer.
-    env = make_env(config.env_id, seed=None, **config.env_kwargs)
-    if config.her and env.goal_layout is None:
-        raise ValueError(
-            f"--her needs a goal environment (Dict observation with achieved_goal and "
-            f"desired_goal); {config.env_id} has a {env.observation_space}. Drop --her."
-        )
-    obs_dim = int(env.observation_space.shape[0])
-    act_dim = int(env.action_space.shape[0])
-    bounds = ActionBounds.from_space(env.action_space)
-    torch.manual_seed(config.seed)  # network initialisation and policy sampling
-    agent = SAC(obs_dim, act_dim, config.sac)
-    cfg = config.sac
-    buffer = ReplayBuffer(
-        min(cfg.buffer_size, config.steps),
-        obs_dim,
-        act_dim,
-        goal_layout=env.goal_layout if config.her else None,
-        compute_reward=goal_reward_function(env) if config.her else None,
-        her_k=config.her_k,
-    )
-    rng = np.random.default_rng(config.seed)  # warm-up actions and minibatch sampling
-
-    step, episode, elapsed, updates = 0, 0, 0.0, 0
-    buffer_restored = False
-    if resume:
-        ckpt = torch.load(ckpt_path, map_location=cfg.device, weights_only=False)
-        if ckpt["config"]["env_id"] != config.env_id or ckpt["config"]["seed"] != config.seed:
-            raise ValueError(
-                f"{ckpt_path} is a run of {ckpt['config']['env_id']} seed "
-                f"{ckpt['config']['seed']}; resume it with the same --env and --seed."
-            )
-        agent.load_state_dict(ckpt["agent"])
-        step, episode, elapsed = ckpt["step"], ckpt["episode"], ckpt["time_s"]
-        updates = ckpt["updates"]
-        rng.bit_generator.state = ckpt["numpy_rng"]
-        torch.set_rng_state(ckpt["torch_rng"])
-        set_env_rng_state(env, ckpt["env_rng"])
-        buffer_path = run_dir / "buffer.pt"
-        if ckpt.get("buffer_saved") and buffer_path.exists():
-            buffer.load_state_dict(torch.load(buffer_path, weights_only=False))
-            buffer_restored = True
-        else:
-            warnings.warn(
-                f"{run_dir} has no saved replay buffer (train with --save-buffer to keep it): "
-                f"resuming at step {step} with an empty buffer, so updates wait for "
-                f"{cfg.batch_size} new transitions and the run will not match an uninterrupted "
-                f"one exactly.",
-                stacklevel=2,
-            )
-        _truncate_csv(run_dir / "progress.csv", PROGRESS_FIELDS, step)
-        _truncate_csv(run_dir / "eval.csv", EVAL_FIELDS, step)
-        obs, _ = env.reset()
-    else:
-        obs, _ = env.reset(seed=config.seed)
-        env.action_space.seed(config.seed)
-    record = _config_record(config, command)
-    with (run_dir / "config.json").open("w") as f:
-        json.dump(record, f, indent=2, default=str)
-    _write_command_file(run_dir / "COMMAND.txt", record, step if resume else None, buffer_restored)
-
-    progress = CsvLog(run_dir / "progress.csv", PROGRESS_FIELDS)
-    evals = CsvLog(run_dir / "eval.csv", EVAL_FIELDS)
-    eval_seed = config.seed + EVAL_SEED_OFFSET
-    start_step = step
-    t0 = time.perf_counter() - elapsed
-
-    def save_checkpoint(path: Path = ckpt_path) -> None:
-        _atomic_save(
-            {
-                "config": config.to_dict(),
-                "obs_dim": obs_dim,
-                "act_dim": act_dim,
-                "agent": agent.state_dict(),
-                "step": step,
-                "episode": episode,
-                "updates": updates,
-                "time_s": time.perf_counter() - t0,
-                "numpy_rng": rng.bit_generator.state,
-                "torch_rng": torch.get_rng_state(),
-                "env_rng": env_rng_state(env),
-                "buffer_saved": config.save_buffer,
-            },
-            path,
-        )
-        if config.save_buffer and path == ckpt_path:
-            _atomic_save(buffer.state_dict(), run_dir / "buffer.pt")
-
-    def save_snapshot() -> None:
-        path = snapshot_path(run_dir, step)
-        path.parent.mkdir(exist_ok=True)
-        snapshot = {"config": config.to_dict(), "obs_dim": obs_dim, "act_dim": act_dim}
-        _atomic_save({**snapshot, "step": step, "agent": agent.network_state_dict()}, path)
-
-    def run_eval() -> dict:
-        result = run_episodes(
-            agent, config.env_id, config.eval_episodes, eval_seed, config.env_kwargs
-        )
-        row = {"step": step, "time_s": round(time.perf_counter() - t0, 3)}
-        row.update({k: result[k] for k in EVAL_FIELDS[2:]})
-        evals.write(row)
-        return result
-
-    bar = None
-    show_bar = config.progress_bar if config.progress_bar is not None else sys.stderr.isatty()
-    if show_bar:
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.steps, initial=step, unit="step", dynamic_ncols=True)
-
-    ep_return, ep_length, ep_success = 0.0, 0, False
-    sums = {k: torch.zeros((), device=agent.device) for k in STAT_KEYS}
-    ep_updates = 0
-    last_eval: dict | None = None
+    run = _open_run(config, resume, command)
     status = "finished"
-    next_checkpoint = (step // config.checkpoint_every + 1) * config.checkpoint_every
     try:
         with _StopRequest() as stop:
-            while step < config.steps:
-                # Act: uniform random actions during warm-up, then samples from π.
-                if step < cfg.learning_starts:
-                    action = rng.uniform(-1.0, 1.0, size=act_dim).astype(np.float32)
-                else:
-                    action = agent.act(obs)
-                next_obs, reward, terminated, truncated, info = env.step(bounds.to_env(action))
-                buffer.add(obs, action, reward, next_obs, terminated, truncated)
-                obs = next_obs
-                step += 1
-                ep_return += float(reward)
-                ep_length += 1
-                ep_success = ep_success or bool(info.get("success", info.get("is_success", False)))
-
-                # Learn: updates_per_step gradient steps once warm-up is over.
-                if step >= cfg.learning_starts and len(buffer) >= cfg.batch_size:
-                    for _ in range(cfg.updates_per_step):
-                        batch = buffer.sample(cfg.batch_size, rng, agent.device)
-                        try:
-                            stats = agent.update(batch, return_floats=False)
-                        except NonFiniteLossError as err:
-                            save_checkpoint(run_dir / "checkpoint_nonfinite.pt")
-                            report = {"step": step, "update": updates, **err.report}
-                            (run_dir / "nonfinite.json").write_text(json.dumps(report, indent=2))
-                            raise RuntimeError(
-                                f"non-finite loss at step {step} (update {updates}): {err}. "
-                                f"Batch statistics: {json.dumps(err.report['batch'])}. Saved "
-                                f"{run_dir / 'checkpoint_nonfinite.pt'} and nonfinite.json."
-                            ) from err
-                        updates += 1
-                        ep_updates += 1
-                        for k in STAT_KEYS:
-                            sums[k] += stats[k]  # stays on the device: no sync per step
-
-                if config.eval_every and step % config.eval_every == 0:
-                    last_eval = run_eval()
-                if config.snapshot_every and step % config.snapshot_every == 0:
-                    save_snapshot()
-                if bar is not None:
-                    bar.update(1)
-
-                if terminated or truncated:
-                    episode += 1
-                    row = {
-                        "step": step,
-                        "time_s": round(time.perf_counter() - t0, 3),
-                        "episode": episode,
-                        "episode_return": ep_return,
-                        "episode_length": ep_length,
-                        "success": int(ep_success) if env.goal_layout is not None else "",
-                        "updates": updates,
-                    }
-                    for k in STAT_KEYS:
-                        row[k] = float(sums[k]) / ep_updates if ep_updates else ""
-                    progress.write(row)
-                    if bar is not None:
-                        bar.set_postfix(ret=f"{ep_return:.4g}")
-                    ep_return, ep_length, ep_success, ep_updates = 0.0, 0, False, 0
-                    sums = {k: torch.zeros((), device=agent.device) for k in STAT_KEYS}
-                    want_stop = stop.requested or (stop_after is not None and step >= stop_after)
-                    if step >= next_checkpoint or want_stop:
-                        save_checkpoint()
-                        next_checkpoint = (
-                            step // config.checkpoint_every + 1
-                        ) * config.checkpoint_every
-                    if want_stop and step < config.steps:
+            while run.step < config.steps:
+                done = _act_and_step(run)
+                _learn(run)
+                _scheduled_work(run)
+                if done:
+                    asked = stop.requested or (stop_after is not None and run.step >= stop_after)
+                    _end_episode(run, checkpoint=asked)
+                    if asked and run.step < config.steps:
                         status = "interrupted"
                         break
-                    obs, _ = env.reset()
+                    run.obs, _ = run.env.reset()
             if status == "finished":
-                if last_eval is None or not config.eval_every or step % config.eval_every:
-                    last_eval = run_eval()
-                save_checkpoint()
+                _finish(run)
     finally:
-        progress.close()
-        evals.close()
-        if bar is not None:
-            bar.close()
-        env.close()
+        run.close()
     return {
-        "run_dir": str(run_dir),
+        "run_dir": str(run.run_dir),
         "status": status,
-        "step": step,
-        "steps_this_session": step - start_step,
-        "time_s": time.perf_counter() - t0,
-        "final_eval": last_eval,
+        "step": run.step,
+        "steps_this_session": run.step - run.start_step,
+        "time_s": run.seconds(),
+        "final_eval": run.last_eval,
     }

@@ -74,6 +74,11 @@ def test_run_folder_contents_and_evaluate_reproduces_final_eval(tmp_path):
     config = json.loads((run / "config.json").read_text())
     for key in ("env_id", "seed", "sac", "git_commit", "command", "minisac_version", "date"):
         assert key in config
+    machine = config["machine"]  # which reproducibility claim applies (see minisac.machine)
+    assert machine["torch_threads"] == config["torch_threads"] == 1
+    for key in ("cpu_model", "cpu_isa", "torch_cpu_capability", "mkl_version", "mujoco_version"):
+        assert key in machine
+    assert machine["torch_version"] == torch.__version__
     progress = read_csv(run / "progress.csv")
     for key in (
         "step",

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import torch
 
-from minisac.train import _atomic_save
+from minisac.runio import atomic_save
 
 for root in map(Path, sys.argv[1:]):
     for path in sorted(root.rglob("snapshots/step_*.pt")):
@@ -20,5 +20,5 @@ for root in map(Path, sys.argv[1:]):
         if not any(k.endswith("_optimizer") for k in agent):
             continue
         snapshot["agent"] = {k: v for k, v in agent.items() if not k.endswith("_optimizer")}
-        _atomic_save(snapshot, path)
+        atomic_save(snapshot, path)
         print("stripped", path)

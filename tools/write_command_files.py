@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from minisac.train import _write_command_file
+from minisac.runio import write_command_file
 
 for run_dir in map(Path, sys.argv[1:]):
     target = run_dir / "COMMAND.txt"
@@ -18,5 +18,5 @@ for run_dir in map(Path, sys.argv[1:]):
         print(f"{target}: exists, left alone")
         continue
     record = json.loads((run_dir / "config.json").read_text())
-    _write_command_file(target, record, resumed_at=None)
+    write_command_file(target, record, resumed_at=None)
     print(f"{target}: written from config.json")
