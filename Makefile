@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: course test setup browser lint exercises gallery clean
+.PHONY: course test setup browser lint exercises notebooks portability gallery clean
 
 $(STAMP): environment.lock pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "minisac needs Python 3.11, found " + sys.version' \
@@ -18,11 +18,13 @@ $(STAMP): environment.lock pyproject.toml
 	$(BIN)/python -m ipykernel install --user --name minisac --display-name "Python (minisac)"
 	touch $(STAMP)
 
-# The browser tests drive Debian's Chromium (Playwright's own browser download cannot work here).
+# The browser tests (tests/e2e) drive Debian's Chromium; without it they are skipped with a
+# one-line reason. Neither `make test` nor `make course` installs it: this target does, as root
+# (`sudo make browser`); .ci/run calls it.
 browser:
 	@command -v chromium >/dev/null 2>&1 || (apt-get update && apt-get install -y chromium fonts-noto-color-emoji)
 
-setup: $(STAMP) browser
+setup: $(STAMP)
 
 course: setup
 	MUJOCO_GL=egl $(BIN)/jupyter lab notebooks/00_setup_check.ipynb
@@ -41,6 +43,15 @@ gallery: setup
 
 exercises: setup
 	$(BIN)/python -m minisac.exercises build
+
+# Update each .ipynb from its jupytext source and execute it (NB=notebooks/NN_name.py for one).
+notebooks: setup
+	$(BIN)/python tools/make_notebooks.py $(NB)
+
+# Strict nbval and the reproducibility tests under numeric profiles that emulate other CPUs
+# (PROFILES="no-avx threads2" for some; see tools/portability.py).
+portability: setup
+	$(BIN)/python tools/portability.py $(foreach p,$(PROFILES),--profile $(p))
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
