@@ -42,27 +42,6 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
-def _tau(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(
-            f"tau must lie in (0, 1] (1 = no target network), got {text!r}"
-        )
-    return value
-
-
-def _alpha(text: str):
-    from minisac.sac import parse_alpha
-
-    try:
-        return parse_alpha(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-
-
 def _env_kwargs(text: str) -> dict:
     try:
         value = json.loads(text)
@@ -74,40 +53,43 @@ def _env_kwargs(text: str) -> dict:
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> None:
+    """The train options. They only parse (int, float, str): TrainConfig and SACConfig check
+    the ranges, so a setting has one rule and one message whether it comes from here, a sweep
+    spec or Python."""
     p.add_argument("--env", required=True, help="Gymnasium id, e.g. Pendulum-v1")
-    p.add_argument("--steps", required=True, type=_positive_int, help="environment steps")
-    p.add_argument("--seed", type=_non_negative_int, default=0)
+    p.add_argument("--steps", required=True, type=int, help="environment steps")
+    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument(
         "--learning-starts",
-        type=_non_negative_int,
+        type=int,
         default=10_000,
         help="random-action warm-up steps before learning (default 10000)",
     )
     p.add_argument("--her", action="store_true", help="HER 'future' relabelling (goal envs)")
-    p.add_argument("--her-k", type=_positive_int, default=4)
-    p.add_argument("--alpha", type=_alpha, default="auto", help="'auto' or a fixed float")
+    p.add_argument("--her-k", type=int, default=4)
+    p.add_argument("--alpha", default="auto", help="'auto' or a fixed float >= 0")
     p.add_argument("--target-entropy", type=float, default=None, help="default −dim(A)")
-    p.add_argument("--tau", type=_tau, default=0.005, help="1 = no target network")
+    p.add_argument("--tau", type=float, default=0.005, help="in (0, 1]; 1 = no target network")
     p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--single-critic", action="store_true")
-    p.add_argument("--batch-size", type=_positive_int, default=256)
-    p.add_argument("--buffer-size", type=_positive_int, default=1_000_000)
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--buffer-size", type=int, default=1_000_000)
     p.add_argument("--lr", type=float, default=3e-4, help="learning rate of all three")
-    p.add_argument("--hidden", type=_positive_int, nargs="+", default=[256, 256])
-    p.add_argument("--updates-per-step", type=_positive_int, default=1)
+    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
+    p.add_argument("--updates-per-step", type=int, default=1)
     p.add_argument(
         "--eval-every",
-        type=_non_negative_int,
+        type=int,
         default=10_000,
         help="steps between evaluations (0: only at the end)",
     )
-    p.add_argument("--eval-episodes", type=_positive_int, default=10)
-    p.add_argument("--checkpoint-every", type=_positive_int, default=10_000)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--checkpoint-every", type=int, default=10_000)
     p.add_argument("--save-buffer", action="store_true", help="also checkpoint the buffer")
     p.add_argument(
         "--snapshot-every",
-        type=_non_negative_int,
+        type=int,
         default=0,
         help="keep the agent every N steps in DIR/snapshots/ (0: never)",
     )
@@ -120,7 +102,13 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
         help="matmul precision of the update (bfloat16: autocast, faster on CPUs "
         "with bf16 support)",
     )
-    p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch CPU threads (default: the usable CPUs, at most "
+        "minisac.machine.THREADS_CAP, or OMP_NUM_THREADS when set)",
+    )
     p.add_argument("--env-kwargs", type=_env_kwargs, default={}, help="JSON passed to gym.make")
     p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
 
@@ -136,6 +124,8 @@ def resolve_device(name: str) -> str:
 
 
 def config_from_args(args: argparse.Namespace):
+    """The TrainConfig the train options describe (which validates them)."""
+    from minisac.machine import default_threads
     from minisac.sac import SACConfig
     from minisac.train import TrainConfig
 
@@ -168,7 +158,7 @@ def config_from_args(args: argparse.Namespace):
         checkpoint_every=args.checkpoint_every,
         save_buffer=args.save_buffer,
         snapshot_every=args.snapshot_every,
-        torch_threads=args.threads,
+        torch_threads=default_threads() if args.threads is None else args.threads,
         progress_bar=False if args.no_progress else None,
         env_kwargs=args.env_kwargs,
         sac=sac,

@@ -27,6 +27,7 @@ import torch.nn as nn
 
 __all__ = [
     "actor_loss",
+    "check_tau",
     "critic_loss",
     "polyak_update",
     "soft_bellman_target",
@@ -240,18 +241,31 @@ def temperature_loss(
     return -(log_alpha.reshape(()) * bracket).mean()
 
 
+def check_tau(tau: float) -> float:
+    """``tau`` as a float; raises ValueError unless ``0 < tau ≤ 1``.
+
+    The one statement of τ's range: :func:`polyak_update` and ``SACConfig.validate`` both call
+    it, so a bad τ gets the same message wherever it comes from (the command line included).
+    """
+    tau = float(tau)
+    if not 0.0 < tau <= 1.0:  # also refuses nan
+        raise ValueError(
+            f"tau must satisfy 0 < tau <= 1 (1 = no target network; SAC typically uses "
+            f"0.005), got {tau}."
+        )
+    return tau
+
+
 @torch.no_grad()
 def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """In-place Polyak averaging of parameters: ``θ̄ ← (1 − τ) θ̄ + τ θ``.
 
     ``tau=1`` copies ``source`` exactly; SAC typically uses ``tau=0.005``. Uses one fused
     ``torch._foreach_lerp_`` over all parameters. Only parameters are averaged (minisac's nets
-    have no buffers). Raises ValueError unless ``0 < tau ≤ 1`` and the modules' parameters
-    match in number and shape.
+    have no buffers). Raises ValueError unless ``0 < tau ≤ 1`` (:func:`check_tau`) and the
+    modules' parameters match in number and shape.
     """
-    tau = float(tau)
-    if not 0.0 < tau <= 1.0:
-        raise ValueError(f"tau must satisfy 0 < tau <= 1, got {tau} (SAC typically uses 0.005).")
+    tau = check_tau(tau)
     target_params = list(target.parameters())
     source_params = list(source.parameters())
     if len(target_params) != len(source_params) or any(

@@ -29,6 +29,7 @@ from minisac.buffer import Batch
 from minisac.distributions import TanhNormal
 from minisac.losses import (
     actor_loss,
+    check_tau,
     critic_loss,
     polyak_update,
     soft_bellman_target,
@@ -76,8 +77,7 @@ class SACConfig:
             positive(name, integer=True)
         if self.learning_starts < 0:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}.")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"tau must satisfy 0 < tau <= 1 (1 = no target net), got {self.tau}.")
+        check_tau(self.tau)
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f"gamma must lie in [0, 1], got {self.gamma}.")
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -135,7 +135,7 @@ def batch_statistics(batch: Batch) -> dict:
     return stats
 
 
-def _make_adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
+def _make_adam(params, lr: float) -> torch.optim.Adam:
     """Adam whose step is one fused kernel over all parameters (about 10% faster per SAC
     update than the multi-tensor ``foreach`` version on this course's CPUs); falls back to
     ``foreach`` where the fused kernel is unavailable."""
@@ -146,13 +146,14 @@ def _make_adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
-@dataclass
+@dataclass(eq=False)
 class SAC:
     """A SAC agent for ``obs_dim``-dimensional observations and ``act_dim``-dimensional actions.
 
     Attributes: ``actor`` (GaussianActor), ``critic`` (TwinQ, ``n_critics`` batched members),
     ``critic_target`` (its Polyak copy; ``None`` when τ = 1), ``log_alpha`` (scalar tensor),
-    and the three Adam optimisers.
+    and the three Adam optimisers. Agents compare by identity (``eq=False``): two agents
+    built from the same settings are still two agents.
     """
 
     obs_dim: int
@@ -172,10 +173,10 @@ class SAC:
         self.log_alpha = torch.tensor(
             math.log(initial), device=self.device, requires_grad=cfg.auto_alpha
         )
-        self.actor_optimizer = _make_adam(self.actor.parameters(), cfg.actor_lr, self.device)
-        self.critic_optimizer = _make_adam(self.critic.parameters(), cfg.critic_lr, self.device)
+        self.actor_optimizer = _make_adam(self.actor.parameters(), cfg.actor_lr)
+        self.critic_optimizer = _make_adam(self.critic.parameters(), cfg.critic_lr)
         self.alpha_optimizer = (
-            _make_adam([self.log_alpha], cfg.alpha_lr, self.device) if cfg.auto_alpha else None
+            _make_adam([self.log_alpha], cfg.alpha_lr) if cfg.auto_alpha else None
         )
 
     @property

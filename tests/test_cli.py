@@ -5,7 +5,7 @@ import json
 import pytest
 import torch
 
-from minisac.__main__ import COMMANDS, build_parser, main, register
+from minisac.__main__ import COMMANDS, build_parser, config_from_args, main, register
 from minisac.sac import SACConfig
 from minisac.train import TrainConfig, train
 
@@ -28,9 +28,12 @@ def train_args(tmp_path, *extra):
         (["--env", "Pendulum-v2"], "Did you mean: Pendulum-v1"),
         (["--env", "CartPole-v1"], "Discrete action space"),
         (["--env", "Pendulum-v1", "--her"], "--her needs a goal environment"),
-        (["--env", "Pendulum-v1", "--tau", "0"], "tau must lie in (0, 1]"),
+        (["--env", "Pendulum-v1", "--tau", "0"], "tau must satisfy 0 < tau <= 1"),
+        (["--env", "Pendulum-v1", "--tau", "x"], "invalid float value: 'x'"),
         (["--env", "Pendulum-v1", "--alpha", "lots"], "--alpha must be 'auto' or a number"),
-        (["--env", "Pendulum-v1", "--seed", "-1"], "expected an integer >= 0"),
+        (["--env", "Pendulum-v1", "--seed", "-1"], "seed must be a non-negative integer"),
+        (["--env", "Pendulum-v1", "--threads", "0"], "torch_threads must be a positive integer"),
+        (["--env", "Pendulum-v1", "--hidden", "0"], "hidden must be positive layer widths"),
         (["--env", "Pendulum-v1", "--resume"], "does not exist"),
         (["--env", "Pendulum-v1", "--env-kwargs", "[1]"], "must be a JSON object"),
     ],
@@ -42,7 +45,32 @@ def test_bad_train_input_gets_a_message(tmp_path, capsys, extra, message):
 
 def test_negative_steps_are_refused(capsys):
     code, err = run_cli(["train", "--env", "Pendulum-v1", "--steps", "-5", "--out", "x"], capsys)
-    assert code == 2 and "expected a positive integer" in err
+    assert code == 2 and "steps must be a positive integer, got -5" in err
+
+
+def test_threads_default_to_the_usable_cpus_up_to_the_cap(monkeypatch):
+    """``python -m minisac train`` without --threads: min(usable CPUs, cap), or OMP_NUM_THREADS."""
+    import minisac.machine
+
+    args = ["train", "--env", "Pendulum-v1", "--steps", "10", "--out", "x"]
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    for cpus in (1, 2, 64):
+        monkeypatch.setattr(minisac.machine, "usable_cpus", lambda cpus=cpus: cpus)
+        config = config_from_args(build_parser().parse_args(args))
+        assert config.torch_threads == min(cpus, minisac.machine.THREADS_CAP)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert config_from_args(build_parser().parse_args(args)).torch_threads == 1
+
+
+def test_threads_option_overrides_the_default(monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    args = ["train", "--env", "Pendulum-v1", "--steps", "10", "--out", "x", "--threads", "3"]
+    assert config_from_args(build_parser().parse_args(args)).torch_threads == 3
+
+
+def test_python_runs_stay_single_threaded_whatever_the_machine():
+    """Notebooks and sweeps build TrainConfig themselves: one thread unless they say otherwise."""
+    assert TrainConfig("Pendulum-v1", 10).torch_threads == 1
 
 
 def test_evaluate_prints_one_json_line(tmp_path, capsys):

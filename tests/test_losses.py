@@ -13,6 +13,7 @@ import torch.nn as nn
 
 from minisac.losses import (
     actor_loss,
+    check_tau,
     critic_loss,
     polyak_update,
     soft_bellman_target,
@@ -364,8 +365,20 @@ def test_polyak_small_tau_formula():
 
 @pytest.mark.parametrize("tau", [0.0, -0.1, 1.5, float("nan")])
 def test_polyak_refuses_bad_tau(tau):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"tau must satisfy 0 < tau <= 1 \(1 = no target"):
         polyak_update(nn.Linear(2, 2), nn.Linear(2, 2), tau)
+
+
+def test_one_tau_rule_for_polyak_and_the_config():
+    """polyak_update and SACConfig both refuse a bad tau through check_tau, with one message."""
+    from minisac.sac import SACConfig
+
+    assert check_tau(1) == 1.0 and check_tau(0.005) == 0.005
+    with pytest.raises(ValueError) as from_polyak:
+        polyak_update(nn.Linear(2, 2), nn.Linear(2, 2), 0.0)
+    with pytest.raises(ValueError) as from_config:
+        SACConfig(tau=0.0)
+    assert str(from_polyak.value) == str(from_config.value)
 
 
 def test_polyak_refuses_mismatched_modules():

@@ -110,6 +110,14 @@ def test_bad_settings_are_refused(kwargs, match):
         SACConfig(**kwargs)
 
 
+def test_agents_compare_by_identity():
+    torch.manual_seed(0)
+    a = SAC(OBS, ACT, small())
+    torch.manual_seed(0)
+    b = SAC(OBS, ACT, small())
+    assert a == a and a != b and len({a, b}) == 2  # same settings and weights, two agents
+
+
 def test_parse_alpha():
     assert parse_alpha("auto") == "auto" and parse_alpha("0.2") == 0.2
     with pytest.raises(ValueError):
