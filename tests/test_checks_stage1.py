@@ -119,10 +119,10 @@ def _per_dim(x, mean, log_std):
         (lambda x, m, s: (_per_dim(x, m, s) - s).sum(-1), "log σ² = 2·log_std"),
         (lambda x, m, s: (_per_dim(x, m, s) - 0.5 * LOG_2PI).sum(-1), "log\\(2π\\) instead"),
         (lambda x, m, s: ref_gaussian_log_prob(x, m, s).numpy(), "numpy"),
-        (lambda x, m, s: ref_gaussian_log_prob(x, m, s).detach(), "no gradient reaches mean"),
+        (lambda x, m, s: ref_gaussian_log_prob(x, m, s).detach(), "no gradient reaches x"),
         (
             lambda x, m, s: ref_gaussian_log_prob(x, m.detach(), s),
-            "no gradient reaches mean\\b",
+            "no gradient reaches mean for",
         ),
         (
             lambda x, m, s: ref_gaussian_log_prob(x, m, s).unsqueeze(-1),
@@ -228,7 +228,7 @@ def _with_where(u):
 @pytest.mark.parametrize(
     ("wrong", "message"),
     [
-        (lambda u: torch.log(1 - torch.tanh(u) ** 2), "without the stable form is −inf for u = 20"),
+        (lambda u: torch.log(1 - torch.tanh(u) ** 2), "without the stable form is −inf"),
         (lambda u: torch.log(1 - torch.tanh(u) ** 2 + 1e-6), "small constant inside the log"),
         (lambda u: torch.log((1 - torch.tanh(u) ** 2).clamp_min(1e-6)), "clamping"),
         (lambda u: D.log1m_tanh_sq(u).sum(-1), "elementwise"),
@@ -239,7 +239,7 @@ def _with_where(u):
         (lambda u: torch.log(1 - u**2), "to u instead of tanh\\(u\\)"),
         (lambda u: torch.log(1 - torch.tanh(u)), "square is missing"),
         (lambda u: D.log1m_tanh_sq(u).detach(), "no gradient"),
-        (_with_where, "gradient is nan at u = -50"),
+        (_with_where, "gradient is nan at u = -9.5"),
     ],
 )
 def test_tanh_log_jacobian_mistakes_are_named(wrong, message):
@@ -286,10 +286,10 @@ def _per_dim_squashed(u, loc, log_std):
             ),
             "without the stable form is −inf for u = 20",
         ),
-        (lambda u, m, s: ref_squashed_log_prob(u, m.detach(), s), "gradient to loc is missing"),
+        (lambda u, m, s: ref_squashed_log_prob(u, m.detach(), s), "uses a detached loc"),
         (
             lambda u, m, s: ref_squashed_log_prob(u, m, s.detach()),
-            "gradient to log_std is missing",
+            "uses a detached σ",
         ),
     ],
 )

@@ -317,7 +317,6 @@ def temperature_sum_over_batch(log_alpha, p, lp, h):
     ("wrong", "named"),
     [
         (temperature_sign, "the sign is flipped"),
-        (temperature_alpha_form, "α-form"),
         (temperature_not_detached, "not detached"),
         (temperature_entropy_for_log_prob, "you used the entropy where"),
         (temperature_sum_over_batch, "summed over the batch"),
@@ -328,6 +327,13 @@ def test_temperature_mistakes_are_named(wrong, named):
     with pytest.raises(CheckFailed, match="Likely mistake") as info:
         checks.check_temperature_loss(wrong)
     assert named in str(info.value)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_temperature_alpha_form_is_accepted_and_its_gradient_explained(seed, capsys):
+    checks.check_temperature_loss(temperature_alpha_form, seed=seed)
+    out = capsys.readouterr().out
+    assert out.startswith("✅") and "α-form" in out and "times the log-α form's" in out
 
 
 # ----------------------------------------------------------------------------------------------

@@ -4,10 +4,13 @@ Every exercise function takes the actor's raw outputs ``(loc, log_std)``: ``σ =
 Shapes follow :mod:`minisac.distributions`: the last dimension is the action dimension ``d``,
 every leading dimension is a batch dimension, and log-densities are summed over ``d``.
 
-Each check draws seeded random inputs (random batch shape and action dimension), compares the
-student's answer with :mod:`minisac.distributions`, and when they disagree computes known-wrong
-variants to name the likely mistake. Checks that sample use ``torch.random.fork_rng`` so they
-leave the notebook's random stream untouched.
+Each check draws seeded random inputs (random batch shape and action dimension), computes the
+reference answer from its own copies BEFORE the student's function sees the inputs, and then
+compares the student's value and, input by input, its gradient with
+:mod:`minisac.distributions`. When they disagree it computes known-wrong variants to name the
+likely mistake. The contract each check holds the student to is stated in
+:data:`STUB_DOCSTRINGS`, word for word what the exercise's docstring says. Checks that sample use
+``torch.random.fork_rng`` so they leave the notebook's random stream untouched.
 """
 
 from __future__ import annotations
@@ -20,9 +23,20 @@ import torch
 import torch.nn.functional as F
 
 from minisac import distributions as D
-from minisac.check import CheckFailed, call_student, compare, passed, to_numpy
+from minisac.check import (
+    CheckFailed,
+    call_student,
+    compare,
+    compare_value_and_grad,
+    gradients,
+    passed,
+    snapshot,
+    to_numpy,
+    unchanged,
+)
 
 __all__ = [
+    "STUB_DOCSTRINGS",
     "check_entropy_estimate",
     "check_gaussian_log_prob",
     "check_reparameterised_sample",
@@ -33,8 +47,45 @@ __all__ = [
 LOG_2PI = math.log(2.0 * math.pi)
 LOG_2 = math.log(2.0)
 
-# The float32 values at which the naive tanh correction breaks (tanh rounds to ±1 for |u| ≳ 9).
-PROBE_U = (-50.0, -20.0, -9.5, -1.0, 0.0, 0.5, 9.5, 20.0, 50.0)
+# The contract of each exercise: what its stub's docstring states, and what its check tests.
+STUB_DOCSTRINGS = {
+    "gaussian_log_prob": (
+        "log N(x; mean, exp(log_std)²), summed over the last (action) dimension.\n\n"
+        "x, mean, log_std: float64 tensors that broadcast to (*batch, d). Returns shape (*batch,),\n"
+        "float64, within 1e-6 of the exact value (a float32 constant for log 2π is accurate\n"
+        "enough). Gradients flow to x, mean and log_std. The inputs are not modified."
+    ),
+    "reparameterised_sample": (
+        "u = loc + exp(log_std) · ε with ε ~ N(0, I), shape (*sample_shape, *loc.shape).\n\n"
+        "ε is drawn fresh from torch's global generator (torch.randn or .rsample()), in loc's\n"
+        "dtype. Gradients flow from u to loc and log_std. The inputs are not modified."
+    ),
+    "tanh_log_jacobian": (
+        "log(1 − tanh(u)²) elementwise, same shape and dtype as u.\n\n"
+        "Finite, value and gradient, for every float32 u with |u| ≤ 1e30 (tanh(u) rounds to\n"
+        "±1 from |u| ≈ 9 on); within 1e-6 of the exact value in float64. u is not modified."
+    ),
+    "squashed_log_prob": (
+        "log π(a) for the action a = tanh(u), with u ~ N(loc, exp(log_std)²).\n\n"
+        "u, loc, log_std broadcast to (*batch, d). Returns shape (*batch,), within 1e-6 in\n"
+        "float64; finite, with finite gradients, in float32 for |u| ≤ 100 (where tanh(u) rounds\n"
+        "to ±1). Gradients flow to u, loc and log_std. The inputs are not modified."
+    ),
+    "entropy_estimate": (
+        "−E[log π(a)] estimated from exactly n_samples reparameterised samples, shape\n"
+        "loc.shape[:-1].\n\n"
+        "Unbiased, with the spread of an n_samples average; its gradient with respect to loc and\n"
+        "log_std is an unbiased estimate of the entropy's gradient. The inputs are not modified."
+    ),
+}
+
+# float32 values of u from the moderate to the largest the contract promises (1e30): tanh(u)
+# rounds to ±1 from |u| ≈ 9, e^(2|u|) overflows from |u| ≈ 44, cosh(u) from |u| ≈ 89.
+PROBE_U = tuple(
+    sign * size
+    for size in (1e30, 1e6, 100.0, 90.0, 50.0, 20.0, 9.5, 1.0, 0.5)
+    for sign in (-1.0, 1.0)
+) + (0.0,)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -52,6 +103,11 @@ def _shapes(rng: np.random.Generator) -> tuple[tuple[int, ...], int]:
 
 def _tensor(array: np.ndarray, dtype: torch.dtype = torch.float64) -> torch.Tensor:
     return torch.as_tensor(np.asarray(array), dtype=dtype)
+
+
+def _leaf(t: torch.Tensor) -> torch.Tensor:
+    """A fresh copy of ``t`` that requires grad (each caller differentiates its own copy)."""
+    return t.detach().clone().requires_grad_(True)
 
 
 def _signed_uniform(rng: np.random.Generator, low: float, high: float, shape) -> np.ndarray:
@@ -88,46 +144,57 @@ def _check_shape(
     raise CheckFailed(message)
 
 
-def _grads(name: str, out: torch.Tensor, *inputs: torch.Tensor) -> list[torch.Tensor | None]:
-    """Gradients of ``out.sum()`` with respect to ``inputs`` (None where no gradient flows)."""
-    if not out.requires_grad:
-        return [None] * len(inputs)
-    try:
-        grads = torch.autograd.grad(out.sum(), inputs, allow_unused=True)
-    except RuntimeError as err:
-        raise CheckFailed(f"{name}: backpropagating through your result failed: {err}") from err
-    return list(grads)
+def _value_and_grads(
+    fn: Callable[..., torch.Tensor], wrt: dict[str, torch.Tensor], build=None
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """``fn``'s value on fresh leaf copies of ``wrt`` and its gradients with respect to them.
+
+    ``build`` maps the leaves (by name) to ``fn``'s arguments; by default they are passed as
+    they are. Used for the reference and for known-wrong variants: each gets its own copies.
+    """
+    leaves = {name: _leaf(t) for name, t in wrt.items()}
+    args = build(**leaves) if build else tuple(leaves.values())
+    out = fn(*args)
+    grads = gradients("reference", out, list(leaves.values()))
+    filled = {
+        key: torch.zeros_like(t) if g is None else g
+        for (key, t), g in zip(leaves.items(), grads, strict=True)
+    }
+    return out.detach(), filled
+
+
+def _call_unchanged(name: str, fn: Callable, args: dict, *more):
+    """Call the student with ``args`` (named for messages), then ``more``, positionally.
+
+    Reports an in-place change of any tensor in ``args`` as the mistake it is.
+    """
+    before = snapshot({k: v for k, v in args.items() if isinstance(v, torch.Tensor)})
+    got = call_student(fn, *args.values(), *more, exercise=name)
+    unchanged(name, before, {k: args[k] for k in before})
+    return got
 
 
 # ----------------------------------------------------------------------------------------------
 # 1. Gaussian log-likelihood
 # ----------------------------------------------------------------------------------------------
-def check_gaussian_log_prob(fn: Callable, seed: int = 0) -> None:
-    """``fn(x, mean, log_std) -> log N(x; mean, exp(log_std))`` summed over the last dimension.
+def _gaussian_per_dim(x, mean, log_std, std=None):
+    """The terms −½z² − log σ − ½ log 2π of each dimension, before the sum."""
+    std = log_std.exp() if std is None else std
+    return -0.5 * ((x - mean) / std) ** 2 - log_std - 0.5 * LOG_2PI
 
-    Compared with :func:`minisac.distributions.gaussian_log_prob` on a random batch (float64),
-    then with broadcast ``mean`` and ``log_std`` of shape ``(d,)``; gradients must reach
-    ``mean`` and ``log_std``.
-    """
-    name = "gaussian_log_prob"
-    rng = np.random.default_rng(seed)
-    batch, d = _shapes(rng)
-    shape = (*batch, d)
-    mean = _tensor(rng.normal(size=shape))
-    log_std = _tensor(_signed_uniform(rng, 0.3, 1.2, shape))
+
+def _gaussian_reference(x, mean, log_std):
+    return D.gaussian_log_prob(x, mean, log_std.exp())
+
+
+def _gaussian_value_mistakes(x, mean, log_std) -> dict[str, torch.Tensor]:
+    """Known-wrong values of log N(x; mean, σ), by the mistake that gives each."""
     std = log_std.exp()
-    x = mean + 1.5 * std * _tensor(rng.normal(size=shape))
-    inputs = f"x, mean, log_std of shape {_fmt_shape(shape)} (seed {seed})"
-
-    mean_in = mean.clone().requires_grad_(True)
-    log_std_in = log_std.clone().requires_grad_(True)
-    got = _require_tensor(name, call_student(fn, x.clone(), mean_in, log_std_in, exercise=name))
-    expected = D.gaussian_log_prob(x, mean, std)
-
-    z = (x - mean) / std  # (*batch, d)
-    per_dim = -0.5 * z**2 - log_std - 0.5 * LOG_2PI  # (*batch, d) the terms to be summed
+    z = (x - mean) / std
+    per_dim = _gaussian_per_dim(x, mean, log_std)  # (*batch, d) the terms to be summed
+    expected = per_dim.sum(-1)
     z_ls = (x - mean) / log_std  # log_std used where σ belongs
-    mistakes = {
+    return {
         "you did not sum over the action dimension: log π of a vector action is the sum of "
         "its per-dimension terms, .sum(dim=-1)": per_dim,
         "you summed over the batch (dimension 0) instead of the action dimension: use "
@@ -156,40 +223,85 @@ def check_gaussian_log_prob(fn: Callable, seed: int = 0) -> None:
         ).sum(-1),
         "you subtracted log(2π) instead of ½·log(2π)": (-0.5 * z**2 - log_std - LOG_2PI).sum(-1),
     }
-    compare(
+
+
+def _gaussian_grad_mistakes(wrt: dict[str, torch.Tensor]) -> dict[str, dict[str, torch.Tensor]]:
+    """Known-wrong gradients: the right value computed with one piece outside the graph."""
+
+    def grads_of(f):
+        return _value_and_grads(f, wrt)[1]
+
+    log_std_const = grads_of(
+        lambda x, m, s: (-0.5 * ((x - m) / s.exp()) ** 2 - s.detach() - 0.5 * LOG_2PI).sum(-1)
+    )
+    std_const = grads_of(
+        lambda x, m, s: (-0.5 * ((x - m) / s.exp().detach()) ** 2 - s - 0.5 * LOG_2PI).sum(-1)
+    )
+    return {
+        "log_std": {
+            "the −log σ term was computed from a detached copy of log_std (or under "
+            "torch.no_grad()): its gradient −1 per entry is missing": log_std_const["log_std"],
+            "σ in z = (x − mean) / σ was detached (σ = log_std.exp() taken from a detached "
+            "copy, or .item()): the gradient of −½z² with respect to log_std is missing": (
+                std_const["log_std"]
+            ),
+        },
+    }
+
+
+def check_gaussian_log_prob(fn: Callable, seed: int = 0) -> None:
+    """``fn(x, mean, log_std) -> log N(x; mean, exp(log_std))`` summed over the last dimension.
+
+    Compared with :func:`minisac.distributions.gaussian_log_prob` on a random float64 batch,
+    value and gradients with respect to ``x``, ``mean`` and ``log_std`` (each a leaf that
+    requires grad, as for an actor trained through this log-density), then with broadcast
+    ``mean`` and ``log_std`` of shape ``(d,)``. The inputs must come back unchanged.
+    """
+    name = "gaussian_log_prob"
+    rng = np.random.default_rng(seed)
+    batch, d = _shapes(rng)
+    shape = (*batch, d)
+    mean = _tensor(rng.normal(size=shape))
+    log_std = _tensor(_signed_uniform(rng, 0.3, 1.2, shape))
+    x = mean + 1.5 * log_std.exp() * _tensor(rng.normal(size=shape))
+    inputs = f"x, mean, log_std of shape {_fmt_shape(shape)} (seed {seed})"
+    wrt = {"x": x, "mean": mean, "log_std": log_std}
+    expected, expected_grads = _value_and_grads(_gaussian_reference, wrt)  # before the student
+    mistakes = _gaussian_value_mistakes(x, mean, log_std)
+    grad_mistakes = _gaussian_grad_mistakes(wrt)
+
+    student_in = {key: _leaf(t) for key, t in wrt.items()}
+    got = _require_tensor(name, _call_unchanged(name, fn, student_in))
+    compare_value_and_grad(
         name,
         got,
         expected,
+        student_in,
+        expected_grads,
         inputs=inputs,
-        atol=1e-8,
-        rtol=1e-8,
+        atol=1e-6,
+        rtol=1e-7,
         mistakes=mistakes,
+        grad_mistakes=grad_mistakes,
         hint="log N(x; μ, σ) = Σ_j [−½((x_j − μ_j)/σ_j)² − log σ_j − ½ log(2π)], σ = exp(log_std).",
     )
-    grad_mean, grad_log_std = _grads(name, got, mean_in, log_std_in)
-    if grad_mean is None or grad_log_std is None:
-        missing = " and ".join(
-            n for n, g in (("mean", grad_mean), ("log_std", grad_log_std)) if g is None
-        )
-        raise CheckFailed(
-            f"{name}: no gradient reaches {missing}.\n"
-            "Likely mistake: part of the computation was detached (.detach(), .item(), numpy, or "
-            "torch.no_grad()). The actor is trained through this log-density."
-        )
 
     # Broadcasting: one mean and log_std for the whole batch, as for a state-independent policy.
     mean_1, log_std_1 = mean.reshape(-1, d)[0], log_std.reshape(-1, d)[0]  # (d,)
-    got_b = call_student(fn, x.clone(), mean_1.clone(), log_std_1.clone(), exercise=name)
+    expected_b = _gaussian_reference(x, mean_1, log_std_1)
+    got_b = _call_unchanged(
+        name, fn, {"x": x.clone(), "mean": mean_1.clone(), "log_std": log_std_1.clone()}
+    )
     compare(
         name,
         got_b,
-        D.gaussian_log_prob(x, mean_1, log_std_1.exp()),
+        expected_b,
         inputs=f"x of shape {_fmt_shape(shape)} with mean and log_std of shape ({d},)",
-        atol=1e-8,
-        rtol=1e-8,
+        atol=1e-6,
+        rtol=1e-7,
         hint="let broadcasting do the work: no loops, no reshapes of mean or log_std.",
     )
-    passed(name, "it matches minisac.distributions.gaussian_log_prob, with gradients")
+    passed(name, "it matches minisac.distributions.gaussian_log_prob, value and gradients")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -215,9 +327,8 @@ def check_reparameterised_sample(fn: Callable, seed: int = 0) -> None:
         torch.manual_seed(seed)
         # Shapes first, with a small 2-D sample_shape and with sample_shape = ().
         for sample_shape in ((), (3, 2)):
-            got = _require_tensor(
-                name, call_student(fn, loc.clone(), log_std.clone(), sample_shape, exercise=name)
-            )
+            args = {"loc": loc.clone(), "log_std": log_std.clone()}
+            got = _require_tensor(name, _call_unchanged(name, fn, args, sample_shape))
             _check_shape(
                 name,
                 got,
@@ -306,7 +417,7 @@ def check_reparameterised_sample(fn: Callable, seed: int = 0) -> None:
         )
 
     # Gradients: the whole point of the trick.
-    grad_loc, grad_log_std = _grads(name, u, loc_in, log_std_in)
+    grad_loc, grad_log_std = gradients(name, u, [loc_in, log_std_in])
     no_flow = (
         "Likely mistake: the sample was drawn without reparameterisation (.sample(), "
         "torch.normal(loc, σ), torch.no_grad() or .detach()). Write u = loc + σ·ε with "
@@ -348,23 +459,9 @@ def _short(x: torch.Tensor, limit: int = 4) -> str:
 # ----------------------------------------------------------------------------------------------
 # 3. The tanh log-density correction
 # ----------------------------------------------------------------------------------------------
-def check_tanh_log_jacobian(fn: Callable, seed: int = 0) -> None:
-    """``fn(u) -> log(1 − tanh(u)²)`` elementwise (same shape as ``u``), stable for large |u|.
-
-    Compared with :func:`minisac.distributions.log1m_tanh_sq` on moderate float64 values, then
-    on float32 values up to |u| = 50, where the value and its gradient (−2·tanh(u)) must be
-    finite and right.
-    """
-    name = "tanh_log_jacobian"
-    rng = np.random.default_rng(seed)
-    batch, d = _shapes(rng)
-    shape = (*batch, d)
-    u = _tensor(rng.uniform(-4.0, 4.0, size=shape))
-    got = _require_tensor(name, call_student(fn, u.clone(), exercise=name))
-    expected = D.log1m_tanh_sq(u)
+def _tanh_value_mistakes(u: torch.Tensor, expected: torch.Tensor) -> dict[str, torch.Tensor]:
     t = torch.tanh(u)
-    log_1m_u_sq = torch.log(1.0 - u**2)  # NaN for |u| > 1
-    mistakes = {
+    return {
         "this function is elementwise; don't sum over the action dimension here (the "
         "squashed log-prob does that)": expected.sum(-1),
         "the sign is flipped: log(1 − tanh(u)²) ≤ 0 because 1 − tanh² ≤ 1": -expected,
@@ -375,78 +472,152 @@ def check_tanh_log_jacobian(fn: Callable, seed: int = 0) -> None:
         * (LOG_2 - u - F.softplus(2 * u)),
         "the log 2 term is missing: 2·(log 2 − u − softplus(−2u))": 2 * (-u - F.softplus(-2 * u)),
         "you applied the formula to u instead of tanh(u): the correction is log(1 − tanh(u)²)": (
-            log_1m_u_sq
+            torch.log(1.0 - u**2)  # NaN for |u| > 1
         ),
         "the square is missing: log(1 − tanh(u)²), not log(1 − tanh(u))": torch.log(1.0 - t),
         "adding a small constant inside the log (log(1 − tanh² + ε)) biases the result; use "
         "the exact stable form 2·(log 2 − u − softplus(−2u))": torch.log(1 - t**2 + 1e-6),
     }
-    compare(
+
+
+def _tanh_grad_mistakes(u: torch.Tensor) -> dict[str, dict[str, torch.Tensor]]:
+    def grad_of(f):
+        return _value_and_grads(f, {"u": u})[1]["u"]
+
+    return {
+        "u": {
+            "softplus(−2u) was computed from a detached u (or under torch.no_grad()): the "
+            "gradient is −2 instead of −2·tanh(u)": grad_of(
+                lambda v: 2.0 * (LOG_2 - v - F.softplus(-2.0 * v.detach()))
+            ),
+            "the −u term uses a detached u: the gradient is −2·tanh(u) + 2 instead of −2·tanh(u)": (
+                grad_of(lambda v: 2.0 * (LOG_2 - v.detach() - F.softplus(-2.0 * v)))
+            ),
+        }
+    }
+
+
+def _smallest_nonfinite(values: np.ndarray) -> int:
+    """The index into PROBE_U of the smallest |u| where ``values`` is inf or NaN."""
+    bad = np.flatnonzero(~np.isfinite(values))
+    return int(bad[np.argmin(np.abs(np.asarray(PROBE_U)[bad]))])
+
+
+def _nonfinite_cause(values: np.ndarray, probe: Sequence[float]) -> str:
+    """What produced the inf/NaN entries, read off where they are (sign and size of u)."""
+    probe_arr = np.asarray(probe)
+    bad = probe_arr[~np.isfinite(values)]
+    smallest = float(np.min(np.abs(bad)))
+    negative, positive = bool((bad < 0).any()), bool((bad > 0).any())
+    if smallest < 44.0 and negative and positive:
+        return (
+            "log(1 − a²) without the stable form is −inf for large |u|: in float32 tanh(u) "
+            f"rounds to exactly ±1 from |u| ≈ 9 (here from |u| = {smallest:g}), so 1 − tanh² = 0"
+        )
+    if smallest < 1e6 and negative != positive:
+        side = "u < −44" if negative else "u > 44"
+        term = "e^(−2u)" if negative else "e^(2u)"
+        return (
+            f"{term} overflows float32 for {side} (e^88.7 is the largest float32), so "
+            f"log(1 + {term}) is inf there; softplus computes log(1 + e^x) without forming e^x"
+        )
+    if smallest < 1e6:
+        return (
+            "cosh(u) (or e^|u|) overflows float32 from |u| ≈ 89, so −2·log cosh(u) is −inf "
+            "there; −2·log cosh(u) = 2·(log 2 − |u| − softplus(−2|u|)) never forms cosh(u)"
+        )
+    return (
+        f"an intermediate overflows float32 (largest 3.4e38) at |u| = {smallest:g}, e.g. u² or "
+        "2u·u; the stable form needs only u, 2u and softplus(−2u)"
+    )
+
+
+def check_tanh_log_jacobian(fn: Callable, seed: int = 0) -> None:
+    """``fn(u) -> log(1 − tanh(u)²)`` elementwise (same shape as ``u``), stable for large |u|.
+
+    Compared with :func:`minisac.distributions.log1m_tanh_sq` on moderate float64 values, value
+    and gradient, then on float32 values up to |u| = 1e30 (the contract's range), where the
+    value and its gradient (−2·tanh(u)) must be finite and right.
+    """
+    name = "tanh_log_jacobian"
+    rng = np.random.default_rng(seed)
+    batch, d = _shapes(rng)
+    shape = (*batch, d)
+    u = _tensor(rng.uniform(-4.0, 4.0, size=shape))
+    expected, expected_grads = _value_and_grads(D.log1m_tanh_sq, {"u": u})
+    mistakes, grad_mistakes = _tanh_value_mistakes(u, expected), _tanh_grad_mistakes(u)
+    u_in = _leaf(u)
+    got = _require_tensor(name, _call_unchanged(name, fn, {"u": u_in}))
+    compare_value_and_grad(
         name,
         got,
         expected,
+        {"u": u_in},
+        expected_grads,
         inputs=f"u of shape {_fmt_shape(shape)} with |u| ≤ 4 (seed {seed})",
-        atol=1e-8,
+        atol=1e-6,
         rtol=1e-7,
         mistakes=mistakes,
+        grad_mistakes=grad_mistakes,
         hint="1 − tanh(u)² = 4e^(−2u) / (1 + e^(−2u))²; take the log of that.",
     )
+    _check_tanh_float32(name, fn)
+    passed(name, "it matches log1m_tanh_sq, value and gradient, finite for float32 |u| ≤ 1e30")
 
-    # Large |u| in float32, where tanh(u) rounds to exactly ±1.
-    probe = torch.tensor(PROBE_U, dtype=torch.float32, requires_grad=True)
-    got32 = _require_tensor(name, call_student(fn, probe, exercise=name))
-    expected32 = D.log1m_tanh_sq(probe.detach())
-    values = to_numpy(got32).reshape(-1)
+
+def _check_tanh_float32(name: str, fn: Callable) -> None:
+    """float32 u up to the contract's 1e30: finite value and gradient, both right."""
+    probe_values = torch.tensor(PROBE_U, dtype=torch.float32)
+    expected = D.log1m_tanh_sq(probe_values)
+    expected_grad = -2.0 * torch.tanh(probe_values)
+    probe = _leaf(probe_values)
+    got = _require_tensor(name, _call_unchanged(name, fn, {"u": probe}))
     where = f"float32 u = {list(PROBE_U)}"
-    if values.shape != (len(PROBE_U),):
-        raise CheckFailed(f"{name}: wrong shape for {where}: got {_fmt_shape(got32.shape)}.")
+    if tuple(got.shape) != (len(PROBE_U),):
+        raise CheckFailed(f"{name}: wrong shape for {where}: got {_fmt_shape(got.shape)}.")
+    values = to_numpy(got)
     if not np.all(np.isfinite(values)):
-        bad = [PROBE_U[i] for i in np.flatnonzero(~np.isfinite(values))]
-        message = (
-            f"{name}: your result is {values[~np.isfinite(values)][0]} at u = {bad[0]} ({where})."
+        i = _smallest_nonfinite(values)
+        raise CheckFailed(
+            f"{name}: your result is {values[i]} at u = {PROBE_U[i]:g} ({where}); the contract "
+            f"promises finite values for |u| ≤ 1e30.\n"
+            f"Likely mistake: {_nonfinite_cause(values, PROBE_U)}. Use the identity "
+            "log(1 − tanh(u)²) = 2·(log 2 − u − softplus(−2u))."
         )
-        if min(abs(b) for b in bad) >= 9.0:
-            message += (
-                "\nLikely mistake: log(1 − a²) without the stable form is −inf for u = 20: in "
-                "float32 tanh(20) rounds to exactly 1, so 1 − tanh² = 0. Use the identity "
-                "log(1 − tanh(u)²) = 2·(log 2 − u − softplus(−2u)), which never forms 1 − tanh²."
-            )
-        raise CheckFailed(message)
-    expected_values = to_numpy(expected32)
+    expected_values = to_numpy(expected)
     if np.any(values > expected_values + 1.0):
         i = int(np.argmax(values - expected_values))
         raise CheckFailed(
-            f"{name}: at u = {PROBE_U[i]} (float32) you return {values[i]:.4g}, the true value "
+            f"{name}: at u = {PROBE_U[i]:g} (float32) you return {values[i]:.4g}, the true value "
             f"is {expected_values[i]:.4g} ≈ 2·log 2 − 2|u|.\n"
             "Likely mistake: you kept the log finite by clamping or by adding a small constant; "
             "that caps the correction at log(ε). Use the exact stable form "
             "2·(log 2 − u − softplus(−2u))."
         )
-    compare(name, got32, expected32, inputs=where, atol=1e-4, rtol=1e-5)
-    (grad,) = _grads(name, got32, probe)
+    compare(name, got, expected, inputs=where, atol=1e-4, rtol=1e-5)
+    (grad,) = gradients(name, got, [probe])
     if grad is None:
         raise CheckFailed(
-            f"{name}: no gradient flows back to u.\nLikely mistake: the result was detached "
-            "or computed with numpy; use torch operations."
+            f"{name}: no gradient flows back to u for {where}.\nLikely mistake: the result "
+            "was detached or computed with numpy; use torch operations."
         )
     grad_np = to_numpy(grad)
     if not np.all(np.isfinite(grad_np)):
-        bad = PROBE_U[int(np.flatnonzero(~np.isfinite(grad_np))[0])]
+        i = _smallest_nonfinite(grad_np)
         raise CheckFailed(
-            f"{name}: the gradient is {grad_np[~np.isfinite(grad_np)][0]} at u = {bad} "
-            f"(float32).\nLikely mistake: a torch.where/clamp hides the inf in the value but not "
-            "in the gradient; use the stable form everywhere."
+            f"{name}: the gradient is {grad_np[i]} at u = {PROBE_U[i]:g} (float32).\n"
+            "Likely mistake: a torch.where/clamp hides the inf in the value but not in the "
+            "gradient (the discarded branch's gradient is NaN); use the stable form everywhere."
         )
     compare(
-        f"{name} (gradient)",
+        f"{name} (gradient with respect to u)",
         grad,
-        -2.0 * torch.tanh(probe.detach()),
+        expected_grad,
         inputs=where,
         atol=1e-4,
         rtol=1e-4,
         hint="d/du log(1 − tanh(u)²) = −2·tanh(u).",
     )
-    passed(name, "it matches log1m_tanh_sq and stays finite (with its gradient) up to |u| = 50")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -457,29 +628,12 @@ def _squashed_reference(u: torch.Tensor, loc: torch.Tensor, log_std: torch.Tenso
     return D.gaussian_log_prob(u, loc, log_std.exp()) - D.log1m_tanh_sq(u).sum(-1)
 
 
-def check_squashed_log_prob(fn: Callable, seed: int = 0) -> None:
-    """``fn(u, loc, log_std) -> log π(a)`` for ``a = tanh(u)``, summed over the action dimension.
-
-    Compared with minisac's :class:`~minisac.distributions.TanhNormal` density on a random
-    float64 batch, then on float32 samples with |u| up to 20 (must be finite, with finite
-    gradients to ``loc`` and ``log_std``).
-    """
-    name = "squashed_log_prob"
-    rng = np.random.default_rng(seed)
-    batch, d = _shapes(rng)
-    shape = (*batch, d)
-    loc = _tensor(rng.normal(size=shape))
-    log_std = _tensor(_signed_uniform(rng, 0.3, 1.0, shape))
+def _squashed_value_mistakes(u, loc, log_std) -> dict[str, torch.Tensor]:
     std = log_std.exp()
-    u = loc + std * _tensor(rng.normal(size=shape))
-    got = _require_tensor(
-        name, call_student(fn, u.clone(), loc.clone(), log_std.clone(), exercise=name)
-    )
-    expected = _squashed_reference(u, loc, log_std)
     gauss = D.gaussian_log_prob(u, loc, std)  # (*batch,)
     correction = D.log1m_tanh_sq(u)  # (*batch, d)
-    gauss_with_log_std = D.gaussian_log_prob(u, loc, log_std)  # NaN where log_std < 0
-    mistakes = {
+    per_dim = _gaussian_per_dim(u, loc, log_std) - correction
+    return {
         "the correction is missing: log π(a) = log N(u; loc, σ) − Σ_j log(1 − tanh(u_j)²)": gauss,
         "the correction has the wrong sign: subtract Σ_j log(1 − tanh(u_j)²), don't add it": (
             gauss + correction.sum(-1)
@@ -491,55 +645,158 @@ def check_squashed_log_prob(fn: Callable, seed: int = 0) -> None:
             gauss - D.log1m_tanh_sq(loc).sum(-1)
         ),
         "you used log_std where the standard deviation is expected: σ = exp(log_std)": (
-            gauss_with_log_std - correction.sum(-1)
+            D.gaussian_log_prob(u, loc, log_std) - correction.sum(-1)  # NaN where log_std < 0
         ),
         "the correction is not summed over the action dimension (the Gaussian part is)": (
             gauss.unsqueeze(-1) - correction
         ),
-        "you summed over the batch (dimension 0) instead of the action dimension": (
-            (-0.5 * ((u - loc) / std) ** 2 - log_std - 0.5 * LOG_2PI - correction).sum(0)
-        ),
-        "you averaged over the action dimension instead of summing": (
-            (-0.5 * ((u - loc) / std) ** 2 - log_std - 0.5 * LOG_2PI - correction).mean(-1)
-        ),
+        "you summed over the batch (dimension 0) instead of the action dimension": per_dim.sum(0),
+        "you averaged over the action dimension instead of summing": per_dim.mean(-1),
     }
-    compare(
+
+
+def _along_the_path(eps: torch.Tensor):
+    """Arguments (u, loc, log_std) with u = loc + exp(log_std)·ε built from the leaves."""
+
+    def build(loc, log_std):
+        return loc + log_std.exp() * eps, loc, log_std
+
+    return build
+
+
+def _squashed_grad_mistakes(wrt, build) -> dict[str, dict[str, torch.Tensor]]:
+    """The right value with the tanh correction outside the graph, along the course's path."""
+
+    def detached_correction(u, loc, log_std):
+        return D.gaussian_log_prob(u, loc, log_std.exp()) - D.log1m_tanh_sq(u.detach()).sum(-1)
+
+    def detached_gaussian_loc(u, loc, log_std):
+        return D.gaussian_log_prob(u, loc.detach(), log_std.exp()) - D.log1m_tanh_sq(u).sum(-1)
+
+    def detached_gaussian_log_std(u, loc, log_std):
+        std = log_std.detach().exp()
+        return D.gaussian_log_prob(u, loc, std) - D.log1m_tanh_sq(u).sum(-1)
+
+    variants = {
+        "the tanh correction was computed without gradient (torch.no_grad(), or from "
+        "u.detach()): the actor's gradient through u = loc + σ·ε into the correction is "
+        "missing": detached_correction,
+        "the Gaussian part uses a detached loc (loc.detach() or a copy): its gradient with "
+        "respect to loc is missing": detached_gaussian_loc,
+        "the Gaussian part uses a detached σ (log_std.detach().exp() or a copy): its gradient "
+        "with respect to log_std is missing": detached_gaussian_log_std,
+    }
+    mistakes: dict[str, dict[str, torch.Tensor]] = {name: {} for name in wrt}
+    for description, variant in variants.items():
+        for name, grad in _value_and_grads(variant, wrt, build)[1].items():
+            mistakes[name][description] = grad
+    return mistakes
+
+
+def check_squashed_log_prob(fn: Callable, seed: int = 0) -> None:
+    """``fn(u, loc, log_std) -> log π(a)`` for ``a = tanh(u)``, summed over the action dimension.
+
+    Compared with minisac's :class:`~minisac.distributions.TanhNormal` density on a random
+    float64 batch, with u = loc + σ·ε built from ``loc`` and ``log_std`` (the course's path):
+    the value and the gradients with respect to ``loc`` and ``log_std``. Then with ``u``,
+    ``loc`` and ``log_std`` three independent leaves (each partial derivative), and on float32
+    samples with |u| up to 100 (finite, with the right gradients to ``loc`` and ``log_std``).
+    """
+    name = "squashed_log_prob"
+    rng = np.random.default_rng(seed)
+    batch, d = _shapes(rng)
+    shape = (*batch, d)
+    loc = _tensor(rng.normal(size=shape))
+    log_std = _tensor(_signed_uniform(rng, 0.3, 1.0, shape))
+    eps = _tensor(rng.normal(size=shape))
+    u = loc + log_std.exp() * eps
+    inputs = f"u = loc + σ·ε with loc, log_std of shape {_fmt_shape(shape)} (seed {seed})"
+    path = {"loc": loc, "log_std": log_std}
+    build = _along_the_path(eps)
+    expected, expected_grads = _value_and_grads(_squashed_reference, path, build)
+    partial = {"u": u, "loc": loc, "log_std": log_std}
+    expected_p, expected_partials = _value_and_grads(_squashed_reference, partial)
+    mistakes = _squashed_value_mistakes(u, loc, log_std)
+    grad_mistakes = _squashed_grad_mistakes(path, build)
+
+    leaves = {key: _leaf(t) for key, t in path.items()}
+    student_args = dict(zip(("u", "loc", "log_std"), build(**leaves), strict=True))
+    got = _require_tensor(name, _call_unchanged(name, fn, student_args))
+    compare_value_and_grad(
         name,
         got,
         expected,
-        inputs=f"u, loc, log_std of shape {_fmt_shape(shape)} (seed {seed})",
-        atol=1e-8,
-        rtol=1e-8,
+        leaves,
+        expected_grads,
+        inputs=inputs,
+        atol=1e-6,
+        rtol=1e-7,
         mistakes=mistakes,
+        grad_mistakes=grad_mistakes,
         hint="log π(a) = gaussian_log_prob(u, loc, log_std) − tanh_log_jacobian(u).sum(-1).",
     )
+    partial_in = {key: _leaf(t) for key, t in partial.items()}
+    got_p = _require_tensor(name, _call_unchanged(name, fn, partial_in))
+    compare_value_and_grad(
+        name,
+        got_p,
+        expected_p,
+        partial_in,
+        expected_partials,
+        inputs=f"u, loc and log_std as three independent inputs of shape {_fmt_shape(shape)}",
+        atol=1e-6,
+        rtol=1e-7,
+    )
+    _check_squashed_float32(name, fn)
+    passed(name, "it matches the TanhNormal density, value and gradients, finite for |u| ≤ 100")
 
-    # float32 with saturated tanh: the naive correction makes log π = +inf here.
-    loc32 = torch.tensor([[12.0, -12.0, 0.0], [3.0, -1.0, 0.5]], requires_grad=True)
-    log_std32 = torch.tensor([[0.7, 0.7, -0.5], [0.0, 0.2, -1.0]], requires_grad=True)
-    u32 = torch.tensor([[20.0, -20.0, 0.5], [9.5, -3.0, 0.4]])
-    where = f"float32 u = {u32.tolist()}"
-    got32 = _require_tensor(name, call_student(fn, u32.clone(), loc32, log_std32, exercise=name))
-    values = to_numpy(got32)
-    if not np.all(np.isfinite(values)):
+
+def _check_squashed_float32(name: str, fn: Callable) -> None:
+    """float32 with saturated tanh: finite values and the right gradients to loc and log_std."""
+    loc = torch.tensor([[12.0, -12.0, 0.0], [3.0, -1.0, 0.5], [99.0, -98.0, 1.0]])
+    log_std = torch.tensor([[0.7, 0.7, -0.5], [0.0, 0.2, -1.0], [0.3, 0.0, 0.1]])
+    u = torch.tensor([[20.0, -20.0, 0.5], [9.5, -3.0, 0.4], [100.0, -100.0, 1.0]])
+    where = f"float32 u = {u.tolist()}"
+    expected, expected_grads = _value_and_grads(
+        lambda loc_, log_std_: _squashed_reference(u, loc_, log_std_),
+        {"loc": loc, "log_std": log_std},
+    )
+    leaves = {"loc": _leaf(loc), "log_std": _leaf(log_std)}
+    got = _require_tensor(name, _call_unchanged(name, fn, {"u": u.clone(), **leaves}))
+    values = to_numpy(got)
+    if values.shape == to_numpy(expected).shape and not np.all(np.isfinite(values)):
         raise CheckFailed(
             f"{name}: your log-prob is {values.ravel()[~np.isfinite(values.ravel())][0]} for "
-            f"{where}.\nLikely mistake: log(1 − a²) without the stable form is −inf for u = 20 "
-            "(float32 tanh(20) is exactly 1), so log π becomes +inf. Use the stable "
-            "correction 2·(log 2 − u − softplus(−2u)) (your tanh_log_jacobian)."
+            f"{where}; the contract promises finite values for |u| ≤ 100.\n"
+            f"Likely mistake: {_squashed_nonfinite_cause(values)}."
         )
-    expected32 = _squashed_reference(u32, loc32.detach(), log_std32.detach())
-    compare(name, got32, expected32, inputs=where, atol=1e-3, rtol=1e-5)
-    grad_loc, grad_log_std = _grads(name, got32, loc32, log_std32)
-    for param, grad in (("loc", grad_loc), ("log_std", grad_log_std)):
-        if grad is None or not bool(torch.isfinite(grad).all()):
-            raise CheckFailed(
-                f"{name}: the gradient to {param} is "
-                f"{'missing' if grad is None else 'not finite'} for {where}.\nLikely mistake: "
-                "part of the computation is detached or unstable; the actor is trained "
-                "through this log-prob."
-            )
-    passed(name, "it matches the TanhNormal density and stays finite for saturated actions")
+    compare_value_and_grad(
+        name,
+        got,
+        expected,
+        leaves,
+        expected_grads,
+        inputs=where,
+        atol=1e-3,
+        rtol=1e-5,
+        grad_atol=1e-3,
+        grad_rtol=1e-4,
+    )
+
+
+def _squashed_nonfinite_cause(values: np.ndarray) -> str:
+    """+inf comes from log(1 − a²) = −inf; −inf or NaN from u recovered as atanh(±1) = ±inf."""
+    if np.any(np.isposinf(values)):
+        return (
+            "log(1 − a²) without the stable form is −inf for u = 20 (float32 tanh(20) is "
+            "exactly 1), so log π becomes +inf. Use the stable correction "
+            "2·(log 2 − u − softplus(−2u)) (your tanh_log_jacobian)"
+        )
+    return (
+        "your log π is −inf or NaN, not the +inf a naive log(1 − a²) gives: u was recovered "
+        "from the action as atanh(tanh(u)), which is ±inf once tanh(u) rounds to ±1 in float32 "
+        "(|u| ≳ 9). Use the u you are given; never go back from a to u"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -547,78 +804,131 @@ def check_squashed_log_prob(fn: Callable, seed: int = 0) -> None:
 # ----------------------------------------------------------------------------------------------
 _HERMITE_NODES, _HERMITE_WEIGHTS = np.polynomial.hermite_e.hermegauss(120)
 
+# The statistical tests: a correct estimator's answer is within ENTROPY_Z standard errors of the
+# exact value in every entry (two-sided normal tail 2e-9 per entry), and an average of n samples
+# spreads like std(log π)/√n within SPREAD_BAND. tests/test_checks_stage1.py computes, for the
+# wrong estimators, the probability of passing anyway: at most 1e-6 on every seed it tries.
+ENTROPY_SAMPLES = 20_000
+ENTROPY_Z = 6.0
+SPREAD_SAMPLES, SPREAD_ROWS, SPREAD_BAND = 4, 10_000, (0.85, 1.15)
+
+
+def tanh_normal_entropy(loc: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """Exact entropy of TanhNormal(loc, exp(log_std)), summed over the last dimension.
+
+    H(a) = H(u) + E_u[Σ_j log(1 − tanh(u_j)²)] with u ~ N(loc, σ²); the coordinates are
+    independent, so each 1-D expectation is a 120-node Gauss–Hermite sum. Differentiable: its
+    gradient is the exact gradient of the entropy.
+    """
+    nodes = torch.as_tensor(_HERMITE_NODES, dtype=loc.dtype)
+    weights = torch.as_tensor(_HERMITE_WEIGHTS / math.sqrt(2.0 * math.pi), dtype=loc.dtype)
+    u = loc[..., None] + log_std.exp()[..., None] * nodes  # (..., d, nodes)
+    expected_log_jac = (D.log1m_tanh_sq(u) * weights).sum(-1)  # (..., d)
+    return (0.5 * (LOG_2PI + 1.0) + log_std + expected_log_jac).sum(-1)
+
 
 def tanh_normal_entropy_quadrature(loc, std) -> np.ndarray:
-    """Exact (quadrature) entropy of TanhNormal(loc, std), summed over the last dimension.
+    """:func:`tanh_normal_entropy` from ``loc`` and ``std`` as a float64 numpy array."""
+    loc_t = torch.as_tensor(to_numpy(loc))
+    return to_numpy(tanh_normal_entropy(loc_t, torch.as_tensor(np.log(to_numpy(std)))))
 
-    H(a) = H(u) + E_u[Σ_j log(1 − tanh(u_j)²)] with u ~ N(loc, std²); the coordinates are
-    independent, so each 1-D expectation is a Gauss–Hermite sum. float64 numpy.
+
+def _per_sample_entropy_terms(loc, log_std, n: int, seed: int) -> dict[str, torch.Tensor]:
+    """−log π of n reference samples and each sample's gradient, (n, *batch[, d]) each.
+
+    Their spreads give the standard errors of an n-sample average.
     """
-    loc, std = to_numpy(loc), to_numpy(std)
-    u = loc[..., None] + std[..., None] * _HERMITE_NODES  # (..., d, nodes)
-    weights = _HERMITE_WEIGHTS / math.sqrt(2.0 * math.pi)
-    expected_log_jac = (to_numpy(D.log1m_tanh_sq(torch.from_numpy(u))) * weights).sum(-1)
-    return (0.5 * (LOG_2PI + 1.0) + np.log(std) + expected_log_jac).sum(-1)
+    generator = torch.Generator().manual_seed(seed)
+    eps = torch.randn((n, *loc.shape), generator=generator, dtype=loc.dtype)
+    loc_rep = loc.expand(n, *loc.shape).clone().requires_grad_(True)
+    log_std_rep = log_std.expand(n, *loc.shape).clone().requires_grad_(True)
+    u = loc_rep + log_std_rep.exp() * eps
+    neg_log_prob = -_squashed_reference(u, loc_rep, log_std_rep)  # (n, *batch)
+    grad_loc, grad_log_std = torch.autograd.grad(neg_log_prob.sum(), [loc_rep, log_std_rep])
+    return {"value": neg_log_prob.detach(), "loc": grad_loc, "log_std": grad_log_std}
+
+
+def _entropy_inputs(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """loc with |loc| in [0.5, 1.5] (so the entropy's loc-gradient is far from 0), log_std."""
+    rng = np.random.default_rng(seed)
+    batch, d = _shapes(rng)
+    shape = (*batch, min(d, 4))
+    loc = _tensor(_signed_uniform(rng, 0.5, 1.5, shape))
+    log_std = _tensor(rng.uniform(-1.0, 0.5, size=shape))
+    return loc, log_std
+
+
+def entropy_tolerances(loc: torch.Tensor, log_std: torch.Tensor, seed: int) -> dict[str, float]:
+    """ENTROPY_Z standard errors of an ENTROPY_SAMPLES average: value and both gradients."""
+    terms = _per_sample_entropy_terms(loc, log_std, ENTROPY_SAMPLES, seed + 1)
+    root_n = math.sqrt(ENTROPY_SAMPLES)
+    return {key: ENTROPY_Z * float(t.std(0).max()) / root_n + 1e-6 for key, t in terms.items()}
+
+
+def _entropy_shape_mistakes(batch, shape, n) -> dict[str, tuple]:
+    return {
+        "you averaged over everything, including the batch; average over the samples "
+        "(dimension 0) only": (),
+        "you averaged over the batch instead of over the samples: log π has shape "
+        "(n_samples, *batch), average over dimension 0": (n,),
+        "you averaged over the last dimension instead of the sample dimension": (n, *batch[:-1]),
+        "your log-prob was not summed over the action dimension": shape,
+    }
+
+
+def _entropy_grad_mistakes(loc: torch.Tensor) -> dict[str, dict[str, torch.Tensor]]:
+    """What the wrong estimators' gradients average to (log_std first: it tells them apart)."""
+    zeros, ones = torch.zeros_like(loc), torch.ones_like(loc)
+    sampled = (
+        "the samples were drawn without reparameterisation (.sample(), torch.normal, or "
+        "u.detach()): the gradient of −log π then averages to 0, not to the entropy's gradient. "
+        "Draw u = loc + σ·ε with your reparameterised_sample"
+    )
+    no_grad_correction = (
+        "the tanh correction was computed without gradient (torch.no_grad() or u.detach() "
+        "inside it): the gradient is that of the Gaussian part alone (0 for loc, 1 for log_std)"
+    )
+    return {
+        "log_std": {sampled: zeros, no_grad_correction: ones},
+        "loc": {sampled: zeros, no_grad_correction: zeros},
+    }
 
 
 def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
     """``fn(loc, log_std, n_samples) -> Ĥ``: a Monte-Carlo estimate of the TanhNormal entropy.
 
     ``Ĥ = −(1/n) Σ_i log π(a_i)`` over ``n`` reparameterised samples, shape = batch shape.
-    Compared with the exact entropy (Gauss–Hermite quadrature) within 5 standard errors,
-    and gradients must reach ``loc`` and ``log_std``.
+    Checked: the value against the exact entropy (:func:`tanh_normal_entropy`) and the gradient
+    with respect to ``loc`` and ``log_std`` against the exact entropy's gradient, each within
+    ENTROPY_Z standard errors; then that an estimate from n_samples = 4 spreads like an average
+    of 4 samples (neither ignored nor replaced by another number).
     """
     name = "entropy_estimate"
-    rng = np.random.default_rng(seed)
-    batch, d = _shapes(rng)
-    d = min(d, 4)
-    shape = (*batch, d)
-    loc = _tensor(rng.normal(size=shape))
-    log_std = _tensor(rng.uniform(-1.0, 0.7, size=shape))
-    std = log_std.exp()
-    n = 20_000
+    loc, log_std = _entropy_inputs(seed)
+    shape, batch, n = tuple(loc.shape), tuple(loc.shape[:-1]), ENTROPY_SAMPLES
     inputs = f"loc, log_std of shape {_fmt_shape(shape)} (seed {seed}) and n_samples={n}"
+    exact, exact_grads = _value_and_grads(tanh_normal_entropy, {"loc": loc, "log_std": log_std})
+    tol = entropy_tolerances(loc, log_std, seed)
 
+    leaves = {"log_std": _leaf(log_std), "loc": _leaf(loc)}
     with torch.random.fork_rng():
         torch.manual_seed(seed)
-        loc_in = loc.clone().requires_grad_(True)
-        log_std_in = log_std.clone().requires_grad_(True)
-        got = _require_tensor(name, call_student(fn, loc_in, log_std_in, n, exercise=name))
-        torch.manual_seed(seed + 1)
-        _, ref_log_prob = D.TanhNormal(loc, std).rsample_with_log_prob((n,))  # (n, *batch)
-
-    exact = torch.from_numpy(tanh_normal_entropy_quadrature(loc, std))  # (*batch,)
-    standard_error = ref_log_prob.std(0) / math.sqrt(n)  # (*batch,)
-    tol = float(5.0 * standard_error.max()) + 1e-6
-    _check_shape(
-        name,
-        got,
-        batch,
-        {
-            "you averaged over everything, including the batch; average over the samples "
-            "(dimension 0) only": (),
-            "you averaged over the batch instead of over the samples: log π has shape "
-            "(n_samples, *batch), average over dimension 0": (n,),
-            "you averaged over the last dimension instead of the sample dimension": (
-                n,
-                *batch[:-1],
-            ),
-            "your log-prob was not summed over the action dimension": shape,
-        },
-    )
-    gaussian_entropy = D.gaussian_entropy(std)  # (*batch,)
-    got_np, exact_np = to_numpy(got), to_numpy(exact)
-    if np.allclose(got_np, n * exact_np, rtol=0.05, atol=n * tol):
+        args = {"loc": leaves["loc"], "log_std": leaves["log_std"]}
+        got = _require_tensor(name, _call_unchanged(name, fn, args, n))
+    _check_shape(name, got, batch, _entropy_shape_mistakes(batch, shape, n))
+    exact_np = to_numpy(exact)
+    if np.allclose(to_numpy(got), n * exact_np, rtol=0.05, atol=n * tol["value"]):
         raise CheckFailed(
             f"{name}: your estimate is about n_samples = {n} times the entropy for {inputs}.\n"
             "Likely mistake: you summed −log π over the samples instead of averaging."
         )
+    gaussian_entropy = D.gaussian_entropy(log_std.exp())
     compare(
         name,
         got,
         exact,
         inputs=inputs,
-        atol=tol,
+        atol=tol["value"],
         rtol=0.0,
         mistakes={
             "the sign is flipped: the entropy is H = −E[log π(a)]": -exact,
@@ -635,12 +945,66 @@ def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
             "from only a few samples would also miss by this much."
         ),
     )
-    grad_loc, grad_log_std = _grads(name, got, loc_in, log_std_in)
-    if grad_loc is None or grad_log_std is None or bool((grad_log_std == 0).all()):
+    _compare_entropy_gradients(name, got, leaves, exact_grads, tol, inputs)
+    _check_entropy_spread(name, fn, loc, log_std, seed)
+    passed(
+        name,
+        f"within {tol['value']:.3f} nats of the exact entropy, its gradient within "
+        f"{max(tol['loc'], tol['log_std']):.3f} of the exact gradient, with n_samples samples",
+    )
+
+
+def _compare_entropy_gradients(name, got, leaves, exact_grads, tol, inputs) -> None:
+    """The estimate's gradient against the exact entropy's, within its statistical error."""
+    grads = gradients(name, got, list(leaves.values()))
+    if all(g is None or not bool(g.any()) for g in grads):
         raise CheckFailed(
-            f"{name}: your estimate carries no gradient to loc and log_std.\nLikely mistake: "
-            "the samples were drawn without reparameterisation (.sample(), torch.normal, "
-            "no_grad or .detach()); use your reparameterised_sample so the estimate is "
-            "differentiable, as SAC's losses need."
+            f"{name}: your estimate carries no gradient to loc and log_std for {inputs}.\n"
+            "Likely mistake: the samples were drawn without reparameterisation (.sample(), "
+            "torch.normal, no_grad or .detach()); use your reparameterised_sample so the "
+            "estimate is differentiable, as SAC's losses need."
         )
-    passed(name, f"within {tol:.3f} nats of the exact entropy, and differentiable")
+    grad_mistakes = _entropy_grad_mistakes(leaves["loc"].detach())
+    for (key, _), grad in zip(leaves.items(), grads, strict=True):
+        compare(
+            f"{name} (gradient with respect to {key})",
+            torch.zeros_like(leaves[key]) if grad is None else grad,
+            exact_grads[key],
+            inputs=f"{inputs}, within {ENTROPY_Z:g} standard errors",
+            atol=tol[key],
+            rtol=0.0,
+            mistakes=grad_mistakes[key],
+            hint="keep the whole estimate in the graph: u = loc + σ·ε (reparameterised), then "
+            "log π of tanh(u) from that u, nothing detached.",
+        )
+
+
+def _check_entropy_spread(name: str, fn: Callable, loc, log_std, seed: int) -> None:
+    """SPREAD_ROWS estimates from n = SPREAD_SAMPLES must spread like an n-sample average."""
+    d = loc.shape[-1]
+    row_loc, row_log_std = loc.reshape(-1, d)[0], log_std.reshape(-1, d)[0]  # (d,)
+    n, rows = SPREAD_SAMPLES, SPREAD_ROWS
+    one_sample = _per_sample_entropy_terms(row_loc, row_log_std, ENTROPY_SAMPLES, seed + 2)
+    expected_spread = float(one_sample["value"].std()) / math.sqrt(n)
+    with torch.random.fork_rng():
+        torch.manual_seed(seed + 3)
+        args = {
+            "loc": row_loc.expand(rows, d).clone(),
+            "log_std": row_log_std.expand(rows, d).clone(),
+        }
+        got = _require_tensor(name, _call_unchanged(name, fn, args, n))
+    if tuple(got.shape) != (rows,):
+        raise CheckFailed(f"{name}: expected shape ({rows},) for loc of shape ({rows}, {d}).")
+    spread = float(to_numpy(got).std())
+    ratio = spread / expected_spread
+    if SPREAD_BAND[0] <= ratio <= SPREAD_BAND[1]:
+        return
+    implied = (float(one_sample["value"].std()) / max(spread, 1e-300)) ** 2
+    raise CheckFailed(
+        f"{name}: with n_samples={n}, {rows} estimates of one entropy (loc = "
+        f"{_short(row_loc)}, log_std = {_short(row_log_std)}) spread by {spread:.4f}; an "
+        f"average of {n} samples spreads by {expected_spread:.4f}. Yours spread like an average "
+        f"of about {implied:.3g} samples.\n"
+        "Likely mistake: n_samples is ignored (or replaced by another number); draw exactly "
+        "n_samples samples, ε of shape (n_samples, *loc.shape)."
+    )

@@ -32,7 +32,16 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from minisac import losses, tabular
-from minisac.check import CheckFailed, call_student, compare, passed
+from minisac.check import (
+    CheckFailed,
+    call_student,
+    compare,
+    compare_value_and_grad,
+    gradients,
+    passed,
+    snapshot,
+    unchanged,
+)
 from minisac.gridworlds import random_mdp
 from minisac.nets import mlp, target_copy
 
@@ -117,17 +126,30 @@ def _require_scalar(name: str, got: torch.Tensor, mistakes: dict[str, tuple]) ->
 
 def _grad(name: str, out: torch.Tensor, wrt: torch.Tensor) -> torch.Tensor:
     """d out.sum() / d wrt, zeros when no gradient flows."""
-    if not out.requires_grad:
-        return torch.zeros_like(wrt)
-    try:
-        (grad,) = torch.autograd.grad(out.sum(), [wrt], allow_unused=True, retain_graph=True)
-    except RuntimeError as err:
-        raise CheckFailed(f"{name}: backpropagating through your result failed: {err}") from err
+    (grad,) = gradients(name, out, [wrt])
     return torch.zeros_like(wrt) if grad is None else grad
 
 
 def _carries_gradient(name: str, out: torch.Tensor, wrt: torch.Tensor) -> bool:
     return bool(_grad(name, out, wrt).abs().max() > 0)
+
+
+def _leaf(t: torch.Tensor) -> torch.Tensor:
+    """A fresh copy of ``t`` that requires grad (reference and student each get their own)."""
+    return t.detach().clone().requires_grad_(True)
+
+
+def _call_unchanged(name: str, fn: Callable, args: dict, *more):
+    """Call the student with ``args`` (named for messages), then ``more``, positionally.
+
+    Every exercise here promises not to modify its inputs (Polyak moves only the target): an
+    in-place change of any tensor in ``args`` is reported as the mistake it is.
+    """
+    watched = {k: v for k, v in args.items() if isinstance(v, torch.Tensor | dict)}
+    before = snapshot(watched)
+    got = call_student(fn, *args.values(), *more, exercise=name)
+    unchanged(name, before, watched)
+    return got
 
 
 def _expectation(probs: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
@@ -160,20 +182,6 @@ def check_soft_bellman_target(fn: Callable, seed: int = 0) -> None:
         f"a random batch with B={batch_size}, A={n_actions}, 2 critics, alpha={alpha}, "
         f"gamma={gamma} (seed {seed}), where some transitions are truncated and some terminated"
     )
-    got = _require_tensor(
-        name,
-        call_student(
-            fn,
-            _copy_batch(batch),
-            next_q,
-            next_probs,
-            next_log_probs,
-            alpha_t,
-            gamma,
-            exercise=name,
-        ),
-    )
-
     r, term, trunc = batch["reward"], batch["terminated"], batch["truncated"]
     a_buffer = batch["action"]
     with torch.no_grad():
@@ -229,6 +237,14 @@ def check_soft_bellman_target(fn: Callable, seed: int = 0) -> None:
             ),
             "the discount γ is missing in front of V(s')": r + (1.0 - term) * v,
         }
+    args = {
+        "batch": _copy_batch(batch),
+        "next_q": next_q,
+        "next_probs": next_probs,
+        "next_log_probs": next_log_probs,
+        "alpha": alpha_t,
+    }
+    got = _require_tensor(name, _call_unchanged(name, fn, args, gamma))
     compare(
         name,
         got,
@@ -274,20 +290,15 @@ def check_soft_bellman_target(fn: Callable, seed: int = 0) -> None:
     q_table = _tensor(Q[s_next])  # (n, A)
     oracle_q = torch.stack([q_table, q_table + 0.5])  # the second critic is larger: min = Q
     oracle_alpha, _, _ = _learned_alpha(rng)
-    y = _require_tensor(
-        name,
-        call_student(
-            fn,
-            oracle_batch,
-            oracle_q,
-            _tensor(pi[s_next]),
-            _tensor(np.log(pi[s_next])),
-            torch.tensor(oracle_alpha, dtype=torch.float64),
-            gamma,
-            exercise=name,
-        ),
-    )
     backup = tabular.soft_bellman_operator(mdp, Q, pi, oracle_alpha)
+    args = {
+        "batch": oracle_batch,
+        "next_q": oracle_q,
+        "next_probs": _tensor(pi[s_next]),
+        "next_log_probs": _tensor(np.log(pi[s_next])),
+        "alpha": torch.tensor(oracle_alpha, dtype=torch.float64),
+    }
+    y = _require_tensor(name, _call_unchanged(name, fn, args, gamma))
     if tuple(y.shape) != (n,):
         raise CheckFailed(
             f"{name}: expected shape ({n},) for {n} transitions, got {tuple(y.shape)}."
@@ -315,6 +326,31 @@ def check_soft_bellman_target(fn: Callable, seed: int = 0) -> None:
 # ----------------------------------------------------------------------------------------------
 # 2. Critic loss
 # ----------------------------------------------------------------------------------------------
+def _critic_mistakes(q_sa: torch.Tensor, q_all: torch.Tensor, y: torch.Tensor) -> dict:
+    """Known-wrong critic losses from Q_i(s, a) (n, B), every Q (n, B, A) and the target."""
+    err = q_sa - y  # (n, B)
+    return {
+        "you averaged over the critics; the convention here SUMS the critics' losses: "
+        "½ Σ_i mean_B (Q_i − y)²": 0.5 * err.pow(2).mean(),
+        "the ½ is missing: this course uses the halved squared error ½ Σ_i mean_B (Q_i − y)² "
+        "(F.mse_loss(q1, y) + F.mse_loss(q2, y) is twice that)": err.pow(2).mean(1).sum(),
+        "you summed over the batch; take the MEAN over the batch": 0.5 * err.pow(2).sum(),
+        "only the first critic is trained; both critics regress on the same target": (
+            0.5 * err[0].pow(2).mean()
+        ),
+        "you regressed min_i Q_i on the target; each critic Q_i has its own squared error": (
+            0.5 * (q_sa.min(0).values - y).pow(2).mean()
+        ),
+        "you regressed the Q-values of EVERY action on the target; gather the buffer action "
+        "a, q_all.gather(2, ...)": 0.5 * (q_all - y[None, :, None]).pow(2).mean((1, 2)).sum(),
+        "you averaged Q over actions instead of taking the buffer action's Q(s, a)": 0.5
+        * (q_all.mean(-1) - y).pow(2).mean(1).sum(),
+        "this is an absolute (L1) error; the critic loss is squared": (
+            0.5 * err.abs().mean(1).sum()
+        ),
+    }
+
+
 def check_critic_loss(fn: Callable, seed: int = 0) -> None:
     """``fn(q_all, action, target) -> ½ Σ_i mean_B (Q_i(s, a) − y)²`` (a scalar).
 
@@ -330,7 +366,20 @@ def check_critic_loss(fn: Callable, seed: int = 0) -> None:
     action = torch.as_tensor(rng.integers(n_actions, size=batch_size), dtype=torch.int64)
     target = _tensor(rng.normal(size=batch_size) * 1.5).requires_grad_(True)
     inputs = f"q_all of shape {(n_critics, batch_size, n_actions)} (seed {seed})"
-    got = _require_tensor(name, call_student(fn, q_all, action.clone(), target, exercise=name))
+
+    def gathered(q: torch.Tensor) -> torch.Tensor:
+        index = action.view(1, -1, 1).expand(q.shape[0], -1, 1)
+        return q.gather(2, index).squeeze(-1)  # (n, B)  Q_i(s, a_buffer)
+
+    q_ref = _leaf(q_all)
+    expected = losses.critic_loss(gathered(q_ref), target.detach())
+    expected_grad = _grad(name, expected, q_ref)
+    mistakes = _critic_mistakes(gathered(q_all).detach(), q_all.detach(), target.detach())
+
+    got = _require_tensor(
+        name,
+        _call_unchanged(name, fn, {"q_all": q_all, "action": action.clone(), "target": target}),
+    )
     _require_scalar(
         name,
         got,
@@ -342,62 +391,23 @@ def check_critic_loss(fn: Callable, seed: int = 0) -> None:
             ),
         },
     )
-
-    def gathered(q: torch.Tensor) -> torch.Tensor:
-        index = action.view(1, -1, 1).expand(q.shape[0], -1, 1)
-        return q.gather(2, index).squeeze(-1)  # (n, B)  Q_i(s, a_buffer)
-
-    q_sa = gathered(q_all)
-    y = target.detach()
-    expected = losses.critic_loss(q_sa, y)
-    with torch.no_grad():
-        err = q_sa.detach() - y  # (n, B)
-        mistakes = {
-            "you averaged over the critics; the convention here SUMS the critics' losses: "
-            "½ Σ_i mean_B (Q_i − y)²": 0.5 * err.pow(2).mean(),
-            "the ½ is missing: this course uses the halved squared error ½ Σ_i mean_B (Q_i − y)² "
-            "(F.mse_loss(q1, y) + F.mse_loss(q2, y) is twice that)": err.pow(2).mean(1).sum(),
-            "you summed over the batch; take the MEAN over the batch": 0.5 * err.pow(2).sum(),
-            "only the first critic is trained; both critics regress on the same target": (
-                0.5 * err[0].pow(2).mean()
-            ),
-            "you regressed min_i Q_i on the target; each critic Q_i has its own squared error": (
-                0.5 * (q_sa.detach().min(0).values - y).pow(2).mean()
-            ),
-            "you regressed the Q-values of EVERY action on the target; gather the buffer action "
-            "a, q_all.gather(2, ...)": 0.5
-            * (q_all.detach() - y[None, :, None]).pow(2).mean((1, 2)).sum(),
-            "you averaged Q over actions instead of taking the buffer action's Q(s, a)": 0.5
-            * (q_all.detach().mean(-1) - y).pow(2).mean(1).sum(),
-            "this is an absolute (L1) error; the critic loss is squared": (
-                0.5 * err.abs().mean(1).sum()
-            ),
-        }
-    compare(
-        name,
-        got,
-        expected,
-        inputs=inputs,
-        atol=1e-8,
-        rtol=1e-8,
-        mistakes=mistakes,
-        hint="gather Q_i(s, a) at the buffer action, then ½ Σ_i mean_B (Q_i(s, a) − y)².",
-    )
     if _carries_gradient(name, got, target):
         raise CheckFailed(
             f"{name}: your loss sends a gradient into the target for {inputs}.\n"
             "Likely mistake: the target is not detached; use target.detach() so that only the "
             "online critics Q_i(s, a) are pulled towards y, not y towards them."
         )
-    grad, expected_grad = _grad(name, got, q_all), _grad(name, expected, q_all)
-    compare(
+    compare_value_and_grad(
         name,
-        grad,
-        expected_grad,
-        inputs=f"the gradient with respect to q_all for {inputs}",
+        got,
+        expected.detach(),
+        {"q_all": q_all},
+        {"q_all": expected_grad},
+        inputs=inputs,
         atol=1e-8,
         rtol=1e-8,
-        hint="the gradient must flow into q_all (no .detach() on the critic's side).",
+        mistakes=mistakes,
+        hint="gather Q_i(s, a) at the buffer action, then ½ Σ_i mean_B (Q_i(s, a) − y)².",
     )
     passed(name, "it matches minisac.losses.critic_loss, and only the critics get a gradient")
 
@@ -407,6 +417,15 @@ def check_critic_loss(fn: Callable, seed: int = 0) -> None:
 # ----------------------------------------------------------------------------------------------
 def _flat(module: nn.Module) -> torch.Tensor:
     return torch.cat([p.detach().reshape(-1) for p in module.parameters()])
+
+
+def _polyak_of(target: nn.Module, source: nn.Module, tau: float, moves=lambda name: True):
+    """θ̄ ← (1 − τ) θ̄ + τ θ for the parameters whose name ``moves`` accepts, flattened."""
+    parts = [
+        ((1.0 - tau) * p_bar + tau * p if moves(name) else p_bar).detach().reshape(-1)
+        for (name, p_bar), p in zip(target.named_parameters(), source.parameters(), strict=True)
+    ]
+    return torch.cat(parts)
 
 
 def check_polyak_update(fn: Callable, seed: int = 0) -> None:
@@ -424,6 +443,8 @@ def check_polyak_update(fn: Callable, seed: int = 0) -> None:
     tau = float(rng.choice([0.05, 0.1, 0.2]))
     inputs = f"two small MLPs (seed {seed}) and tau={tau}"
     theta_bar, theta = _flat(target), _flat(source)
+    only_weights = _polyak_of(target, source, tau, lambda name: not name.endswith("bias"))
+    only_biases = _polyak_of(target, source, tau, lambda name: name.endswith("bias"))
     params_before = list(target.parameters())
 
     returned = call_student(fn, target, source, tau, exercise=name)
@@ -478,6 +499,13 @@ def check_polyak_update(fn: Callable, seed: int = 0) -> None:
             "the old target is not scaled by (1 − τ): θ̄ ← (1 − τ) θ̄ + τ θ": theta_bar + tau * theta,
             "you moved the target AWAY from the source (θ̄ − τ(θ − θ̄))": theta_bar
             - tau * (theta - theta_bar),
+            "only the weights moved, the biases did not: iterate over every parameter, "
+            "zip(target.parameters(), source.parameters()), not only the weight matrices": (
+                only_weights
+            ),
+            "only the biases moved, the weights did not: iterate over every parameter": (
+                only_biases
+            ),
         },
         hint="θ̄ ← (1 − τ) θ̄ + τ θ for every pair of parameters, zip(target..., source...).",
     )
@@ -489,69 +517,79 @@ def check_polyak_update(fn: Callable, seed: int = 0) -> None:
 # ----------------------------------------------------------------------------------------------
 # 4. Actor loss
 # ----------------------------------------------------------------------------------------------
+def _actor_mistakes(p, lp, q, alpha, expected) -> dict[str, torch.Tensor]:
+    """Known-wrong actor losses from detached π, log π (B, A) and Q (n, B, A)."""
+    q_min = q.min(0).values
+
+    def loss(per_action, weights=p):
+        return (weights * per_action).sum(-1).mean()
+
+    return {
+        "the entropy sign is flipped: minimise E_π[α log π − Q], not E_π[−α log π − Q]": (
+            loss(-alpha * lp - q_min)
+        ),
+        "the overall sign is flipped: you returned the objective E_π[Q − α log π]; the LOSS "
+        "to minimise is its negative": -expected,
+        "you used the max over the two critics; the actor uses their MIN": loss(
+            alpha * lp - q.max(0).values
+        ),
+        "you averaged the two critics; the actor uses their MIN": loss(alpha * lp - q.mean(0)),
+        "you used only the first critic; take min over critics, q_values.min(dim=0)": loss(
+            alpha * lp - q[0]
+        ),
+        "the π-weights are missing: E_{a~π}[...] = Σ_a π(a|s) [...]": (
+            (alpha * lp - q_min).sum(-1).mean()
+        ),
+        "you averaged uniformly over actions; weight them by π(a|s)": (
+            (alpha * lp - q_min).mean(-1).mean()
+        ),
+        "α is missing in front of log π": loss(lp - q_min),
+        "you summed over the batch; take the MEAN over states": (p * (alpha * lp - q_min)).sum(),
+    }
+
+
+def _actor_reference(logits, q_values, alpha, *, detach_probs: bool = False) -> torch.Tensor:
+    """The actor loss from softmax logits (with ``detach_probs``: the known gradient mistake)."""
+    log_probs = F.log_softmax(logits, dim=-1)
+    probs = log_probs.exp()
+    return losses.actor_loss(
+        log_probs, q_values, alpha, probs=probs.detach() if detach_probs else probs
+    )
+
+
 def check_actor_loss(fn: Callable, seed: int = 0) -> None:
     """``fn(probs, log_probs, q_values, alpha) -> mean_B Σ_a π(a|s)[α log π(a|s) − min_i Q_i(s, a)]``.
 
     ``probs``, ``log_probs`` (B, A) come from softmax logits; ``q_values`` (n, B, A). Compared
-    with :func:`minisac.losses.actor_loss`: the value, the gradient with respect to the logits,
-    and no gradient into α.
+    with :func:`minisac.losses.actor_loss`: the value, the gradient with respect to the logits
+    (through both probs and log_probs), and no gradient into α.
     """
     name = "actor_loss"
     rng = np.random.default_rng(seed)
     batch_size, _, n_actions = _sizes(rng)
     logits = _policy(rng, (batch_size, n_actions))
-    log_probs = F.log_softmax(logits, dim=-1)
-    probs = log_probs.exp()
     q_values = _tensor(rng.normal(size=(2, batch_size, n_actions)) * 2.0)
     alpha, log_alpha, alpha_t = _learned_alpha(rng)
     inputs = f"a batch of {batch_size} states, {n_actions} actions, alpha={alpha} (seed {seed})"
-    got = _require_tensor(
-        name, call_student(fn, probs, log_probs, q_values.clone(), alpha_t, exercise=name)
-    )
+    logits_ref, logits_wrong = _leaf(logits), _leaf(logits)
+    expected = _actor_reference(logits_ref, q_values, alpha)
+    expected_grad = _grad(name, expected, logits_ref)
+    wrong = _actor_reference(logits_wrong, q_values, alpha, detach_probs=True)
+    with torch.no_grad():
+        log_probs = F.log_softmax(logits, dim=-1)
+        mistakes = _actor_mistakes(log_probs.exp(), log_probs, q_values, alpha, expected.detach())
+
+    logits_in = _leaf(logits)
+    log_probs_in = F.log_softmax(logits_in, dim=-1)
+    args = {
+        "probs": log_probs_in.exp(),
+        "log_probs": log_probs_in,
+        "q_values": q_values.clone(),
+        "alpha": alpha_t,
+    }
+    got = _require_tensor(name, _call_unchanged(name, fn, args))
     _require_scalar(
         name, got, {"you returned one loss per state; average over the batch": (batch_size,)}
-    )
-    expected = losses.actor_loss(log_probs, q_values, alpha, probs=probs)
-    with torch.no_grad():
-        p, lp, q = probs.detach(), log_probs.detach(), q_values
-        q_min = q.min(0).values
-
-        def loss(per_action, weights=p):
-            return (weights * per_action).sum(-1).mean()
-
-        mistakes = {
-            "the entropy sign is flipped: minimise E_π[α log π − Q], not E_π[−α log π − Q]": (
-                loss(-alpha * lp - q_min)
-            ),
-            "the overall sign is flipped: you returned the objective E_π[Q − α log π]; the LOSS "
-            "to minimise is its negative": -expected.detach(),
-            "you used the max over the two critics; the actor uses their MIN": loss(
-                alpha * lp - q.max(0).values
-            ),
-            "you averaged the two critics; the actor uses their MIN": loss(alpha * lp - q.mean(0)),
-            "you used only the first critic; take min over critics, q_values.min(dim=0)": loss(
-                alpha * lp - q[0]
-            ),
-            "the π-weights are missing: E_{a~π}[...] = Σ_a π(a|s) [...]": (
-                (alpha * lp - q_min).sum(-1).mean()
-            ),
-            "you averaged uniformly over actions; weight them by π(a|s)": (
-                (alpha * lp - q_min).mean(-1).mean()
-            ),
-            "α is missing in front of log π": loss(lp - q_min),
-            "you summed over the batch; take the MEAN over states": (
-                (p * (alpha * lp - q_min)).sum()
-            ),
-        }
-    compare(
-        name,
-        got,
-        expected,
-        inputs=inputs,
-        atol=1e-8,
-        rtol=1e-8,
-        mistakes=mistakes,
-        hint="loss = mean_B Σ_a π(a|s) [α log π(a|s) − min_i Q_i(s, a)].",
     )
     if _carries_gradient(name, got, log_alpha):
         raise CheckFailed(
@@ -559,28 +597,24 @@ def check_actor_loss(fn: Callable, seed: int = 0) -> None:
             "Likely mistake: α is not detached. The temperature has its own loss; in the actor "
             "loss use alpha.detach()."
         )
-    grad, expected_grad = _grad(name, got, logits), _grad(name, expected, logits)
-    if not bool(grad.abs().max() > 0):
-        raise CheckFailed(
-            f"{name}: no gradient reaches the policy (the logits) for {inputs}.\n"
-            "Likely mistake: probs (or the whole loss) was detached. Both probs and log_probs "
-            "carry the actor's gradient."
-        )
-    with torch.enable_grad():
-        lp_only = (probs.detach() * (alpha * log_probs - q_min)).sum(-1).mean()
-    compare(
+    compare_value_and_grad(
         name,
-        grad,
-        expected_grad,
-        inputs=f"the gradient with respect to the policy logits for {inputs}",
+        got,
+        expected.detach(),
+        {"the policy logits": logits_in},
+        {"the policy logits": expected_grad},
+        inputs=inputs,
         atol=1e-8,
         rtol=1e-8,
-        mistakes={
-            "probs was detached; the gradient flows through probs (and log_probs)": (
-                _grad(name, lp_only, logits)
-            ),
+        mistakes=mistakes,
+        grad_mistakes={
+            "the policy logits": {
+                "probs was detached; the gradient flows through probs (and log_probs)": (
+                    _grad(name, wrong, logits_wrong)
+                ),
+            }
         },
-        hint="do not detach probs or log_probs; only α is a constant here.",
+        hint="loss = mean_B Σ_a π(a|s) [α log π(a|s) − min_i Q_i(s, a)].",
     )
     passed(name, "it matches minisac.losses.actor_loss, with the right gradient and α detached")
 
@@ -588,11 +622,52 @@ def check_actor_loss(fn: Callable, seed: int = 0) -> None:
 # ----------------------------------------------------------------------------------------------
 # 5. Temperature loss
 # ----------------------------------------------------------------------------------------------
+def _temperature_forms(log_alpha, probs, log_probs, target_entropy) -> dict[str, tuple]:
+    """The two accepted temperature losses and their gradients with respect to log α.
+
+    Both are minimised where the policy's mean entropy equals the target. Their gradients with
+    respect to log α are −bracket (the log-α form, the course's) and −α · bracket (the α-form,
+    CleanRL's): the same sign, the α-form's α times smaller. Computed on the check's own copies.
+    """
+    bracket = ((probs * log_probs).sum(-1) + target_entropy).detach().mean()  # E[log π] + H̄
+    forms = {}
+    for form, loss_of in (
+        ("log-α form", lambda la: -la * bracket),
+        ("α-form", lambda la: -la.exp() * bracket),
+    ):
+        leaf = log_alpha.detach().clone().requires_grad_(True)
+        loss = loss_of(leaf)
+        forms[form] = (loss.detach(), _grad(form, loss, leaf))
+    return forms
+
+
+def _temperature_mistakes(la, p, lp, target_entropy) -> dict[str, torch.Tensor]:
+    """Known-wrong temperature losses from detached log α, π and log π."""
+    neg_entropy = (p * lp).sum(-1)  # (B,)  E_π[log π] = −H
+    bracket = neg_entropy + target_entropy
+    return {
+        "the sign is flipped: −log α · mean[log π + H̄] (gradient descent must RAISE α "
+        "when the entropy is below target)": la * bracket.mean(),
+        "the sign is flipped: −α · mean[log π + H̄] (gradient descent must RAISE α when the "
+        "entropy is below target)": la.exp() * bracket.mean(),
+        "you used the entropy where E[log π] = −H belongs: the bracket is "
+        "Σ_a π log π + H̄, not H + H̄": -la * (-neg_entropy + target_entropy).mean(),
+        "the target entropy's sign is flipped: the bracket is E[log π] + H̄, not E[log π] − H̄": -la
+        * (neg_entropy - target_entropy).mean(),
+        "the π-weights are missing: E_π[log π] = Σ_a π(a|s) log π(a|s)": -la
+        * (lp.sum(-1) + target_entropy).mean(),
+        "you averaged log π uniformly over actions; weight it by π(a|s)": -la
+        * (lp.mean(-1) + target_entropy).mean(),
+        "you summed over the batch; take the MEAN over states": -la * bracket.sum(),
+    }
+
+
 def check_temperature_loss(fn: Callable, seed: int = 0) -> None:
     """``fn(log_alpha, probs, log_probs, target_entropy) -> −log α · mean_B[Σ_a π log π + H̄]``.
 
     Compared with :func:`minisac.losses.temperature_loss`: the value, the gradient with respect
-    to ``log_alpha`` (= mean entropy − target), and no gradient into the policy.
+    to ``log_alpha`` (= mean entropy − target), and no gradient into the policy. The α-form
+    ``−α · mean_B[Σ_a π log π + H̄]`` (CleanRL's) is accepted too, with its own gradient.
     """
     name = "temperature_loss"
     rng = np.random.default_rng(seed)
@@ -606,42 +681,14 @@ def check_temperature_loss(fn: Callable, seed: int = 0) -> None:
         f"a batch of {batch_size} states, {n_actions} actions, alpha={alpha}, "
         f"target_entropy={target_entropy:.4f} (seed {seed})"
     )
-    got = _require_tensor(
-        name, call_student(fn, log_alpha, probs, log_probs, target_entropy, exercise=name)
+    forms = _temperature_forms(log_alpha, probs, log_probs, target_entropy)
+    mistakes = _temperature_mistakes(
+        log_alpha.detach(), probs.detach(), log_probs.detach(), target_entropy
     )
+    args = {"log_alpha": log_alpha, "probs": probs, "log_probs": log_probs}
+    got = _require_tensor(name, _call_unchanged(name, fn, args, target_entropy))
     _require_scalar(
         name, got, {"you returned one loss per state; average over the batch": (batch_size,)}
-    )
-    expected = losses.temperature_loss(log_alpha, log_probs, target_entropy, probs=probs)
-    with torch.no_grad():
-        la = log_alpha.detach()
-        p, lp = probs.detach(), log_probs.detach()
-        neg_entropy = (p * lp).sum(-1)  # (B,)  E_π[log π] = −H
-        bracket = neg_entropy + target_entropy
-        mistakes = {
-            "the sign is flipped: −log α · mean[log π + H̄] (gradient descent must RAISE α "
-            "when the entropy is below target)": la * bracket.mean(),
-            "this is the α-form −α · mean[log π + H̄]; the course uses the log-α form "
-            "−log α · mean[log π + H̄]": -la.exp() * bracket.mean(),
-            "you used the entropy where E[log π] = −H belongs: the bracket is "
-            "Σ_a π log π + H̄, not H + H̄": -la * (-neg_entropy + target_entropy).mean(),
-            "the target entropy's sign is flipped: the bracket is E[log π] + H̄, not "
-            "E[log π] − H̄": -la * (neg_entropy - target_entropy).mean(),
-            "the π-weights are missing: E_π[log π] = Σ_a π(a|s) log π(a|s)": -la
-            * (lp.sum(-1) + target_entropy).mean(),
-            "you averaged log π uniformly over actions; weight it by π(a|s)": -la
-            * (lp.mean(-1) + target_entropy).mean(),
-            "you summed over the batch; take the MEAN over states": -la * bracket.sum(),
-        }
-    compare(
-        name,
-        got,
-        expected,
-        inputs=inputs,
-        atol=1e-8,
-        rtol=1e-8,
-        mistakes=mistakes,
-        hint="loss = −log_alpha · mean_B[Σ_a π(a|s) log π(a|s) + target_entropy].",
     )
     if _carries_gradient(name, got, logits):
         raise CheckFailed(
@@ -649,15 +696,30 @@ def check_temperature_loss(fn: Callable, seed: int = 0) -> None:
             "Likely mistake: the bracket log π + H̄ is not detached; the temperature loss must "
             "move only α (use probs.detach() and log_probs.detach())."
         )
-    compare(
+    alpha_value, alpha_grad = forms["α-form"]
+    form = "α-form" if bool(torch.isclose(got.detach(), alpha_value, 1e-8, 1e-8)) else "log-α form"
+    expected, expected_grad = forms[form]
+    compare_value_and_grad(
         name,
-        _grad(name, got, log_alpha),
-        _grad(name, expected, log_alpha),
-        inputs=f"the gradient with respect to log_alpha for {inputs}",
+        got,
+        expected,
+        {"log_alpha": log_alpha},
+        {"log_alpha": expected_grad},
+        inputs=inputs,
         atol=1e-8,
         rtol=1e-8,
-        hint="d loss / d log α = mean entropy − target entropy; do not detach log_alpha.",
+        mistakes=mistakes,
+        hint="loss = −log_alpha · mean_B[Σ_a π(a|s) log π(a|s) + target_entropy].",
     )
+    if form == "α-form":
+        passed(
+            name,
+            "you wrote the α-form −α · mean[log π + H̄] (CleanRL's), which is accepted: it has "
+            "the same minimum (mean entropy = target) as the course's −log α · mean[log π + H̄], "
+            f"but its gradient with respect to log α is α = {alpha} times the log-α form's (same "
+            "sign), so α moves more slowly when it is small; the policy gets no gradient",
+        )
+        return
     passed(
         name,
         "it matches minisac.losses.temperature_loss; its gradient is H(π) − H̄ and the policy "
