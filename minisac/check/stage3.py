@@ -42,7 +42,15 @@ import numpy as np
 import torch
 
 from minisac import analysis, her, losses
-from minisac.check import CheckFailed, call_student, compare, passed, to_numpy
+from minisac.check import (
+    CheckFailed,
+    call_student,
+    compare,
+    passed,
+    snapshot,
+    to_numpy,
+    unchanged,
+)
 from minisac.nets import GaussianActor, TwinQ, frozen, target_copy
 
 __all__ = ["check_relabel_future", "check_sac_update", "check_soft_returns"]
@@ -573,25 +581,24 @@ def _check_relabel_case(fn, name, rng, k, seed) -> None:
         f"{batch_size} transitions from 5 episodes of lengths {lengths.tolist()}, k={k} "
         f"(seed {seed})"
     )
-    out = call_student(
-        fn,
-        {key: value.copy() for key, value in batch.items()},
-        goals.copy(),
-        lengths.copy(),
-        u_relabel.copy(),
-        u_future.copy(),
-        k,
-        her.negative_distance_reward,
-        exercise=name,
+    expected_goal, expected_reward = her.relabel_future(
+        batch, goals, lengths, u_relabel, u_future, k, her.negative_distance_reward
     )
+    args = {
+        "batch": {key: value.copy() for key, value in batch.items()},
+        "achieved_goals": goals.copy(),
+        "lengths": lengths.copy(),
+        "u_relabel": u_relabel.copy(),
+        "u_future": u_future.copy(),
+    }
+    before = snapshot(args)
+    out = call_student(fn, *args.values(), k, her.negative_distance_reward, exercise=name)
+    unchanged(name, before, args)
     if not isinstance(out, tuple | list) or len(out) != 2:
         raise CheckFailed(
             f"{name}: return a pair (desired_goal, reward) of arrays; got {type(out).__name__}."
         )
     got_goal, got_reward = out
-    expected_goal, expected_reward = her.relabel_future(
-        batch, goals, lengths, u_relabel, u_future, k, her.negative_distance_reward
-    )
     episode, t = batch["episode"], batch["t"]
     length = lengths[episode]
     args = (batch, goals, lengths, u_relabel, u_future, k)
@@ -721,10 +728,11 @@ def check_soft_returns(fn: Callable, seed: int = 0) -> None:
             f"bootstrap={bootstrap:.3f}), alpha={alpha}, gamma={gamma} (seed {seed})"
         )
         args = (rewards, log_probs, alpha, gamma, terminated, bootstrap)
-        got = call_student(
-            fn, rewards.copy(), log_probs.copy(), alpha, gamma, terminated, bootstrap, exercise=name
-        )
         expected = analysis.soft_returns(*args)
+        arrays = {"rewards": rewards.copy(), "log_probs": log_probs.copy()}
+        before = snapshot(arrays)
+        got = call_student(fn, *arrays.values(), *args[2:], exercise=name)
+        unchanged(name, before, arrays)
         mistakes = {
             "you included the CURRENT step's entropy: that is the soft value V(s_t) = G_t − α log "
             "π(a_t|s_t); Q(s_t, a_t) has only r_t from step t, the entropy bonus starts at t + 1": (
