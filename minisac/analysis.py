@@ -1,4 +1,5 @@
-"""Measurements on rollouts: the Monte-Carlo soft return, to compare a critic's Q with the truth.
+"""Measurements on rollouts (the Monte-Carlo soft return, to compare a critic's Q with the truth)
+and on a sweep's run folders (which runs finished, their logs stacked over seeds; end of file).
 
 Convention (the same as :mod:`minisac.tabular` and :mod:`minisac.losses`, Haarnoja et al. 2018):
 the soft Q-value leaves out the entropy of the CURRENT step,
@@ -23,10 +24,27 @@ critic, or the exact value from the oracle); ``bootstrap = 0`` counts the observ
 
 from __future__ import annotations
 
+import tomllib
+from pathlib import Path
+
 import numpy as np
 import torch
 
-__all__ = ["critic_vs_monte_carlo", "policy_rollouts", "soft_returns"]
+from minisac.runio import read_csv
+from minisac.sweep import _parse_cell, last_eval_step
+
+__all__ = [
+    "critic_vs_monte_carlo",
+    "eval_rows",
+    "finished_runs",
+    "mean_se",
+    "parse_run_name",
+    "policy_rollouts",
+    "select_runs",
+    "soft_returns",
+    "stack_runs",
+    "std_error",
+]
 
 
 def soft_returns(
@@ -188,3 +206,90 @@ def critic_vs_monte_carlo(
         "gamma": gamma,
         "tail_bound": float(gamma**horizon * per_step / (1 - gamma)) if gamma < 1 else np.inf,
     }
+
+
+# ----------------------------------------------------------------------------------------------
+# A sweep's run folders: which runs finished, their grid values, their logs stacked over seeds.
+# A sweep folder (``minisac sweep``) holds ``spec.toml`` and one folder per run, named by
+# :func:`minisac.sweep.run_name` (``alpha=0.05__seed=1``), each with progress.csv and eval.csv.
+
+
+def parse_run_name(name: str) -> dict:
+    """The grid values and seed in a run's name: ``"alpha=0.05__seed=1"`` → ``{"alpha": 0.05,
+    "seed": 1}``. Each value is read as sweep.csv's cells are (int, else float, else the text
+    such as ``auto``), so the result compares equal to a row of :func:`minisac.sweep.load_sweep`.
+    """
+    pairs = (part.split("=", 1) for part in name.split("__"))
+    return {key: _parse_cell(text) for key, text in pairs}
+
+
+def finished_runs(sweep_dir: str | Path) -> list[str]:
+    """The names, sorted, of the runs in ``sweep_dir`` whose eval.csv reached the sweep's steps.
+
+    A run is finished when the last evaluation in its eval.csv is at (or past) ``steps`` of the
+    sweep's own copy of its spec, ``sweep_dir/spec.toml``; a run still training, or never
+    started, is left out.
+    """
+    sweep_dir = Path(sweep_dir)
+    steps = tomllib.loads((sweep_dir / "spec.toml").read_text())["steps"]
+    return sorted(
+        run.name
+        for run in sweep_dir.iterdir()
+        if run.is_dir() and (last_eval_step(run) or 0) >= steps
+    )
+
+
+def select_runs(names: list[str], **where) -> list[str]:
+    """The names whose grid values equal every ``key=value`` of ``where``, in their order.
+
+    ``select_runs(names, alpha="auto")`` keeps the automatic-temperature runs; with no
+    ``where`` every name is kept.
+    """
+    return [n for n in names if all(parse_run_name(n)[k] == v for k, v in where.items())]
+
+
+def eval_rows(sweep_dir: str | Path, names: list[str], **extra) -> list[dict]:
+    """One row per run and evaluation, with the keys of a sweep.csv row (see
+    :func:`minisac.sweep.load_sweep`): ``run``, the grid values and seed, ``step``,
+    ``mean_return`` and ``std_return``, plus ``extra`` (e.g. a grid value the run shares with
+    another sweep's). Read from each run's eval.csv, so a sweep still running can be plotted
+    with :func:`minisac.plots.plot_bands`.
+    """
+    rows = []
+    for name in names:
+        evals = read_csv(Path(sweep_dir) / name / "eval.csv")
+        for k, step in enumerate(evals["step"]):
+            row = {"run": name, **parse_run_name(name), **extra, "step": int(step)}
+            row.update({c: float(evals[c][k]) for c in ("mean_return", "std_return")})
+            rows.append(row)
+    return rows
+
+
+def stack_runs(
+    sweep_dir: str | Path, names: list[str], column: str, file: str = "progress.csv"
+) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` (T,) int and ``values`` (n_runs, T): one column of each run's CSV, row by row.
+
+    Raises ValueError if the runs' ``step`` columns differ (Pendulum's fixed 200-step episodes
+    and fixed evaluation steps keep the runs of a sweep aligned).
+    """
+    tables = [read_csv(Path(sweep_dir) / name / file) for name in names]
+    steps = tables[0]["step"]
+    if not all(np.array_equal(t["step"], steps) for t in tables):
+        raise ValueError(f"the {file} files of {names} have different steps: cannot stack them.")
+    return steps.astype(int), np.stack([t[column] for t in tables])
+
+
+def std_error(values, axis: int = 0) -> np.ndarray | float:
+    """The standard error of the mean along ``axis``: sample std (ddof=1) / √n; nan if n < 2."""
+    values = np.asarray(values, dtype=float)
+    n = values.shape[axis]
+    if n < 2:
+        return np.full(np.delete(values.shape, axis), np.nan)[()]
+    return values.std(axis=axis, ddof=1) / np.sqrt(n)
+
+
+def mean_se(values) -> str:
+    """``"  -248.7 ±  16.7 (n=3)"``: the mean of per-seed numbers ± its standard error, 1 decimal."""
+    values = np.asarray(values, dtype=float)
+    return f"{values.mean():8.1f} ± {std_error(values):5.1f} (n={len(values)})"

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from minisac.analysis import std_error
 from minisac.runio import read_csv
 
 
@@ -83,13 +84,54 @@ def plot_run(run_dir: str | Path, smoothing: int = 10, axes=None):
     return fig
 
 
-def _band(values: np.ndarray, standard_error: bool) -> tuple[float, float]:
-    """(low, high) around the mean: ± one standard error, or the min–max range."""
+MIN_SEEDS_FOR_SE = 3  # fewer seeds than this: the band is the min–max range instead
+
+
+def uses_standard_error(n_seeds: int) -> bool:
+    """The band rule: ± one standard error with at least 3 seeds, the min–max range with fewer
+    (a standard error from 2 values means little)."""
+    return n_seeds >= MIN_SEEDS_FOR_SE
+
+
+def _band(values, standard_error: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) over seeds (axis 0): mean ± one standard error, or the min–max range.
+
+    ``values`` is (n_seeds,) for one point or (n_seeds, T) for a curve; low and high have the
+    shape of one seed's values. The one band rule of this module: :func:`plot_bands`,
+    :func:`plot_band` and :func:`seed_band` all draw theirs from here.
+    """
+    values = np.asarray(values, dtype=float)
     if not standard_error:
-        return float(values.min()), float(values.max())
-    mean = float(values.mean())
-    se = float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else 0.0
+        return values.min(axis=0), values.max(axis=0)
+    mean, se = values.mean(axis=0), std_error(values, axis=0)
     return mean - se, mean + se
+
+
+def _band_name(standard_error: bool) -> str:
+    return "±1 s.e." if standard_error else "min–max"
+
+
+def seed_band(values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean, low, high) over seeds (axis 0) of ``values`` (n_seeds,) or (n_seeds, T), with the
+    band of :func:`uses_standard_error`'s rule for n_seeds = ``len(values)``."""
+    values = np.asarray(values, dtype=float)
+    low, high = _band(values, uses_standard_error(len(values)))
+    return values.mean(axis=0), low, high
+
+
+def plot_band(ax, x, values, label: str, **style):
+    """Draw the mean over seeds of ``values`` (n_seeds, len(x)) against ``x``, with its band.
+
+    The band follows :func:`plot_bands`' rule (± one standard error with at least 3 seeds,
+    min–max with fewer) and the legend says which, and n. ``style`` goes to ``ax.plot``
+    (``color``, ``ls``, ``marker``...). Returns the line.
+    """
+    values = np.asarray(values, dtype=float)
+    mean, low, high = seed_band(values)
+    band = _band_name(uses_standard_error(len(values)))
+    (line,) = ax.plot(x, mean, label=f"{label} (n={len(values)}, {band})", **style)
+    ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    return line
 
 
 def plot_bands(rows: list[dict], x: str = "step", y: str = "mean_return", group="alpha", ax=None):
@@ -98,11 +140,12 @@ def plot_bands(rows: list[dict], x: str = "step", y: str = "mean_return", group=
     ``rows`` are dicts such as :func:`minisac.sweep.load_sweep` returns. The band is ± one
     standard error of the mean over seeds (sample std / √n) for a group with at least 3 seeds,
     and the min–max range over seeds for a group with fewer (a standard error from 2 values
-    means little); the legend says which, and n. The number of seeds of a group is the most
-    rows it has at one ``x``. Rows with the same ``group`` value and ``x`` are pooled whatever
-    their other columns, so for a grid of several keys, filter the rows first (e.g.
-    ``[r for r in rows if r["tau"] == 0.005]``). ``group=None`` pools all rows in one line.
-    Groups appear in the order of their first row. Returns the matplotlib Axes.
+    means little: :func:`uses_standard_error`); the legend says which, and n. The number of
+    seeds of a group is the most rows it has at one ``x``. Rows with the same ``group`` value
+    and ``x`` are pooled whatever their other columns, so for a grid of several keys, filter
+    the rows first (e.g. ``[r for r in rows if r["tau"] == 0.005]``). ``group=None`` pools all
+    rows in one line. Groups appear in the order of their first row. Returns the matplotlib
+    Axes.
     """
     import matplotlib.pyplot as plt
 
@@ -117,10 +160,10 @@ def plot_bands(rows: list[dict], x: str = "step", y: str = "mean_return", group=
     for key, by_x in groups.items():
         xs = sorted(by_x)
         n = max(len(v) for v in by_x.values())
-        standard_error = n >= 3
+        standard_error = uses_standard_error(n)
         means = [float(np.mean(by_x[v])) for v in xs]
-        low, high = zip(*(_band(np.asarray(by_x[v]), standard_error) for v in xs), strict=True)
-        band = "±1 s.e." if standard_error else "min–max"
+        low, high = zip(*(_band(by_x[v], standard_error) for v in xs), strict=True)
+        band = _band_name(standard_error)
         name = f"{group}={key}" if group is not None else y
         (line,) = ax.plot(xs, means, label=f"{name} (n={n}, {band})")
         ax.fill_between(xs, low, high, color=line.get_color(), alpha=0.2, linewidth=0)

@@ -185,3 +185,106 @@ def test_critic_vs_monte_carlo_uses_soft_returns_and_the_minimum(n_critics):
     np.testing.assert_allclose(out["mc"], expected)
     assert out["alpha"] == 1.0 and out["gamma"] == 0.99
     assert 0 < out["tail_bound"] < np.inf
+
+
+# ------------------------------------------------------------------ a sweep's run folders
+def _write_csv(path, columns: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = list(columns)
+    lines = [",".join(names)] + [
+        ",".join(str(v) for v in row) for row in zip(*columns.values(), strict=True)
+    ]
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture
+def sweep_dir(tmp_path):
+    """A 2-step sweep: alpha=auto seeds 0-2 finished, alpha=0.2 seed 0 finished, seed 1 not."""
+    (tmp_path / "spec.toml").write_text('name = "toy"\nenv = "Pendulum-v1"\nsteps = 2000\n')
+    for name, last in [
+        ("alpha=auto__seed=0", 2000),
+        ("alpha=auto__seed=1", 2000),
+        ("alpha=auto__seed=2", 2000),
+        ("alpha=0.2__seed=0", 2000),
+        ("alpha=0.2__seed=1", 1000),  # still running: one evaluation so far
+    ]:
+        steps = list(range(1000, last + 1, 1000))
+        seed = int(name[-1])
+        _write_csv(
+            tmp_path / name / "eval.csv",
+            {
+                "step": steps,
+                "mean_return": [-s / 10 - seed for s in steps],
+                "std_return": [1] * len(steps),
+            },
+        )
+        _write_csv(
+            tmp_path / name / "progress.csv", {"step": [200, 400], "alpha": [1.0, 0.5 + seed]}
+        )
+    (tmp_path / "alpha=1.0__seed=0").mkdir()  # never started: no eval.csv
+    return tmp_path
+
+
+def test_parse_run_name_reads_values_as_sweep_csv_does():
+    from minisac.analysis import parse_run_name
+
+    assert parse_run_name("alpha=0.05__seed=1") == {"alpha": 0.05, "seed": 1}
+    assert parse_run_name("alpha=auto__tau=1.0__seed=2") == {"alpha": "auto", "tau": 1.0, "seed": 2}
+    assert isinstance(parse_run_name("n_critics=1__seed=0")["n_critics"], int)
+
+
+def test_finished_runs_are_those_whose_eval_reached_the_steps(sweep_dir):
+    from minisac.analysis import finished_runs
+
+    assert finished_runs(sweep_dir) == [
+        "alpha=0.2__seed=0",
+        "alpha=auto__seed=0",
+        "alpha=auto__seed=1",
+        "alpha=auto__seed=2",
+    ]
+
+
+def test_select_runs_matches_every_given_value(sweep_dir):
+    from minisac.analysis import finished_runs, select_runs
+
+    names = finished_runs(sweep_dir)
+    assert select_runs(names, alpha="auto") == names[1:]
+    assert select_runs(names, alpha=0.2, seed=0) == ["alpha=0.2__seed=0"]
+    assert select_runs(names, alpha=1.0) == []
+    assert select_runs(names) == names
+
+
+def test_eval_rows_have_the_keys_of_a_sweep_csv_row(sweep_dir):
+    from minisac.analysis import eval_rows
+
+    rows = eval_rows(sweep_dir, ["alpha=auto__seed=1"], target_entropy=-1.0)
+    assert rows == [
+        {"run": "alpha=auto__seed=1", "alpha": "auto", "seed": 1, "target_entropy": -1.0,
+         "step": 1000, "mean_return": -101.0, "std_return": 1.0},
+        {"run": "alpha=auto__seed=1", "alpha": "auto", "seed": 1, "target_entropy": -1.0,
+         "step": 2000, "mean_return": -201.0, "std_return": 1.0},
+    ]  # fmt: skip
+
+
+def test_stack_runs_stacks_one_column_and_refuses_misaligned_steps(sweep_dir):
+    from minisac.analysis import stack_runs
+
+    names = ["alpha=auto__seed=0", "alpha=auto__seed=2"]
+    steps, values = stack_runs(sweep_dir, names, "alpha")
+    np.testing.assert_array_equal(steps, [200, 400])
+    np.testing.assert_array_equal(values, [[1.0, 0.5], [1.0, 2.5]])
+    steps, values = stack_runs(sweep_dir, names, "mean_return", file="eval.csv")
+    np.testing.assert_array_equal(values, [[-100.0, -200.0], [-102.0, -202.0]])
+    with pytest.raises(ValueError, match="different steps"):
+        stack_runs(
+            sweep_dir, ["alpha=auto__seed=0", "alpha=0.2__seed=1"], "mean_return", "eval.csv"
+        )
+
+
+def test_std_error_and_mean_se():
+    from minisac.analysis import mean_se, std_error
+
+    assert std_error([1.0, 2.0, 6.0]) == pytest.approx(np.std([1, 2, 6], ddof=1) / np.sqrt(3))
+    np.testing.assert_allclose(std_error([[0.0, 1.0], [2.0, 1.0]]), [1.0, 0.0])  # per column
+    assert np.isnan(std_error([4.0]))  # one seed has no spread to measure
+    assert mean_se([1.0, 2.0, 6.0]) == "     3.0 ±   1.5 (n=3)"
