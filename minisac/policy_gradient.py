@@ -53,6 +53,7 @@ __all__ = [
     "score_gradients",
     "reinforce_estimates",
     "importance_weights",
+    "importance_second_moment",
 ]
 
 
@@ -308,3 +309,19 @@ def importance_weights(episodes: Episodes, pi_target, pi_behaviour) -> np.ndarra
     s, a = episodes.states, episodes.actions
     ratios = np.asarray(pi_target)[s, a] / np.asarray(pi_behaviour)[s, a]
     return ratios.prod(axis=1)
+
+
+def importance_second_moment(mdp: FiniteMDP, pi_target, pi_behaviour, start, horizon: int) -> float:
+    """E_behaviour[w²] of the ``horizon``-step episode weight w, exactly, by a backward recursion.
+
+    u_0 = 1 and u_{k+1}(s) = Σ_a π_target(a|s)² / π_behaviour(a|s) · Σ_s' P(s'|s, a) u_k(s');
+    the answer is Σ_s ρ₀(s) u_horizon(s). Since E[w] = 1, the variance of w is this minus 1,
+    and n episodes carry about n / E[w²] episodes' worth of information (the effective sample size).
+    """
+    target = _as_policy(mdp, pi_target)
+    behaviour = _as_policy(mdp, pi_behaviour)
+    ratio_sq = np.where(target > 0, target**2 / np.where(behaviour > 0, behaviour, 1.0), 0.0)
+    u = np.ones(mdp.n_states)
+    for _ in range(horizon):
+        u = (ratio_sq * (mdp.P @ u)).sum(axis=1)
+    return float(np.asarray(start, dtype=np.float64) @ u)

@@ -16,15 +16,35 @@ Example::
     ], title="Stage 1")
     quiz.show()
     print(quiz.check(0, 1))   # the feedback a student choosing option 1 would see
+
+The course's question bank (``minisac/questions/*.toml``: multiple-choice questions with an id,
+a topic area and a notebook, and explanatory questions with a model answer and a rubric) is
+read by :func:`load_bank`; :func:`bank_quiz` makes a notebook's quiz from it::
+
+    bank_quiz("00b", title="Notebook 00b quiz", shuffle=0).show()
 """
 
 from __future__ import annotations
 
 import html
+import tomllib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cache
+from importlib import resources
 
-__all__ = ["Question", "Quiz"]
+__all__ = [
+    "Question",
+    "Quiz",
+    "Area",
+    "RubricPoint",
+    "Explanatory",
+    "Bank",
+    "load_bank",
+    "bank_questions",
+    "bank_quiz",
+    "sample_bank",
+]
 
 CORRECT = "✅ Correct."
 WRONG = "❌ Not quite."
@@ -38,6 +58,10 @@ class Question:
     options: Sequence[str]
     answer: int
     explanations: Sequence[str]
+    # Set for questions of the bank (minisac/questions): a unique id, the topic area, the notebook.
+    id: str = ""
+    area: str = ""
+    notebook: str = ""
 
     def __post_init__(self) -> None:
         if len(self.options) < 2:
@@ -53,11 +77,11 @@ class Question:
     def shuffled(self, rng) -> Question:
         """The same question with its options in a random order (``rng``: numpy Generator)."""
         order = [int(i) for i in rng.permutation(len(self.options))]
-        return Question(
-            self.prompt,
-            [self.options[i] for i in order],
-            order.index(self.answer),
-            [self.explanations[i] for i in order],
+        return replace(
+            self,
+            options=[self.options[i] for i in order],
+            answer=order.index(self.answer),
+            explanations=[self.explanations[i] for i in order],
         )
 
     def feedback(self, choice: int) -> str:
@@ -171,3 +195,167 @@ class Quiz:
         bundle["text/html"] = self._repr_html_()
         display(bundle, raw=True)
         return None
+
+
+# -- the question bank --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Area:
+    """A topic area. ``mc_004`` and ``explanatory_004``: the numbers of the reference question
+    bank's (seeds/004) multiple-choice and explanatory questions on it; both empty for an area
+    that only this course has."""
+
+    id: str
+    title: str
+    mc_004: tuple[int, ...] = ()
+    explanatory_004: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class RubricPoint:
+    """One point of a rubric: what an answer must say to earn ``points``."""
+
+    points: float
+    text: str
+
+
+@dataclass(frozen=True)
+class Explanatory:
+    """A question answered in prose and graded by hand against a model answer and a rubric."""
+
+    id: str
+    area: str
+    notebook: str
+    prompt: str
+    model_answer: str
+    rubric: tuple[RubricPoint, ...]
+
+    @property
+    def max_points(self) -> float:
+        return float(sum(p.points for p in self.rubric))
+
+
+@dataclass(frozen=True)
+class Bank:
+    """Everything in ``minisac/questions``: areas by id, multiple-choice and explanatory questions."""
+
+    areas: dict[str, Area]
+    questions: tuple[Question, ...]
+    explanatory: tuple[Explanatory, ...]
+
+
+def _read_toml(name: str) -> dict:
+    return tomllib.loads(resources.files("minisac.questions").joinpath(name).read_text("utf-8"))
+
+
+@cache
+def load_bank() -> Bank:
+    """Read and check the question bank (cached). ``areas.toml`` lists the topic areas; every
+    other ``*.toml`` file holds ``[[question]]`` and ``[[explanatory]]`` tables, with a file-level
+    ``notebook`` that a question may override."""
+    folder = resources.files("minisac.questions")
+    areas = {
+        row["id"]: Area(
+            row["id"],
+            row["title"],
+            tuple(row.get("mc_004", ())),
+            tuple(row.get("explanatory_004", ())),
+        )
+        for row in _read_toml("areas.toml")["area"]
+    }
+    questions: list[Question] = []
+    explanatory: list[Explanatory] = []
+    seen: set[str] = set()
+    names = sorted(p.name for p in folder.iterdir() if p.name.endswith(".toml"))
+    for name in names:
+        if name == "areas.toml":
+            continue
+        data = _read_toml(name)
+        default_notebook = data.get("notebook", "")
+        for kind, rows in (
+            ("question", data.get("question", [])),
+            ("explanatory", data.get("explanatory", [])),
+        ):
+            for row in rows:
+                qid = row.get("id", "")
+                where = f"{name}: {kind} {qid!r}"
+                if not qid or qid in seen:
+                    raise ValueError(f"{where}: every question needs a unique id")
+                seen.add(qid)
+                if row.get("area") not in areas:
+                    raise ValueError(f"{where}: unknown area {row.get('area')!r}")
+                notebook = row.get("notebook", default_notebook)
+                if kind == "question":
+                    questions.append(
+                        Question(
+                            row["prompt"],
+                            list(row["options"]),
+                            int(row["answer"]),
+                            list(row["explanations"]),
+                            id=qid,
+                            area=row["area"],
+                            notebook=notebook,
+                        )
+                    )
+                else:
+                    rubric = tuple(RubricPoint(float(p), t) for p, t in row["rubric"])
+                    if not rubric or not row.get("model_answer", "").strip():
+                        raise ValueError(f"{where}: needs a model_answer and a rubric")
+                    explanatory.append(
+                        Explanatory(
+                            qid,
+                            row["area"],
+                            notebook,
+                            row["prompt"],
+                            row["model_answer"].strip(),
+                            rubric,
+                        )
+                    )
+    return Bank(areas, tuple(questions), tuple(explanatory))
+
+
+def bank_questions(
+    notebook: str | None = None, area: str | None = None, ids: Sequence[str] | None = None
+) -> list[Question]:
+    """The bank's multiple-choice questions of one notebook and/or area, in bank order, or the
+    ones named by ``ids`` in that order."""
+    bank = load_bank()
+    if ids is not None:
+        by_id = {q.id: q for q in bank.questions}
+        missing = [i for i in ids if i not in by_id]
+        if missing:
+            raise KeyError(f"no such questions in the bank: {missing}")
+        return [by_id[i] for i in ids]
+    return [
+        q
+        for q in bank.questions
+        if (notebook is None or q.notebook == notebook) and (area is None or q.area == area)
+    ]
+
+
+def bank_quiz(
+    notebook: str | None = None,
+    title: str = "Quiz",
+    shuffle: int | None = 0,
+    ids: Sequence[str] | None = None,
+    area: str | None = None,
+) -> Quiz:
+    """A :class:`Quiz` of the bank's questions (see :func:`bank_questions`). The bank writes the
+    right answer first; ``shuffle`` (a seed, default 0) puts the options in a fixed random order."""
+    return Quiz(bank_questions(notebook, area, ids), title=title, shuffle=shuffle)
+
+
+def sample_bank(per_notebook: int, seed: int) -> list[Question]:
+    """``per_notebook`` questions drawn without replacement from each notebook's questions (all
+    of them where a notebook has fewer), notebooks in course order, with a fixed seed."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    picked: list[Question] = []
+    notebooks = sorted({q.notebook for q in load_bank().questions})
+    for nb in notebooks:
+        pool = bank_questions(notebook=nb)
+        take = sorted(rng.choice(len(pool), size=min(per_notebook, len(pool)), replace=False))
+        picked.extend(pool[int(i)] for i in take)
+    return picked

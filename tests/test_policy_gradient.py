@@ -157,3 +157,17 @@ def test_bad_inputs_are_refused():
             0.9,
             "q",
         )
+
+
+def test_importance_second_moment_matches_sampling():
+    mdp, start = pg.layered_mdp(n_layers=3, seed=5)
+    rng = np.random.default_rng(5)
+    theta = rng.normal(size=mdp.R.shape)
+    behaviour = pg.softmax_policy(theta)
+    target = pg.softmax_policy(theta + rng.normal(scale=0.5, size=mdp.R.shape))
+    assert pg.importance_second_moment(mdp, behaviour, behaviour, start, 3) == pytest.approx(1.0)
+    exact = pg.importance_second_moment(mdp, target, behaviour, start, 3)
+    w = pg.importance_weights(
+        pg.sample_episodes(mdp, behaviour, start, 100_000, 3, rng), target, behaviour
+    )
+    assert (w**2).mean() == pytest.approx(exact, rel=0.05)

@@ -1,0 +1,508 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 00b · Policy gradients, exactly
+#
+# Soft Actor-Critic is the end of a road that starts with a simple idea: write the policy as a
+# differentiable function $\pi_\theta(a\mid s)$ and climb the gradient of the expected return.
+# This notebook walks that road on small tabular MDPs, where the oracle of the course
+# (`minisac.tabular`: float64, linear solves) gives every quantity **exactly**. So each estimator
+# we sample can be held against the number it estimates, and each theorem can be checked with an
+# `assert`.
+#
+# 1. **The log-derivative trick** and the **policy-gradient theorem**, checked against finite
+#    differences of the exact $J(\theta)$.
+# 2. **REINFORCE**, unbiased and noisy; the **reward-to-go** and the **baseline**, which remove
+#    noise without adding bias; the **advantage**. The variance of each is measured.
+# 3. **On-policy against off-policy**: reusing another policy's episodes with **importance
+#    sampling**, and what that costs in variance.
+# 4. The **performance difference lemma**, the **state-distribution mismatch** and the
+#    **surrogate objective**; then a paragraph on TRPO and PPO, and why SAC goes off-policy
+#    instead.
+# 5. A short **quiz**.
+#
+# The exact pieces (the objective $J$, the discounted visitation $d^\pi$, the advantage, the exact
+# gradient, the surrogate) and the sampled estimators are in `minisac.policy_gradient`, tested in
+# `tests/test_policy_gradient.py` (including a two-state MDP whose numbers are derived by hand).
+# The code cells call them and compare.
+
+# %%
+import matplotlib.pyplot as plt
+import numpy as np
+
+from minisac import policy_gradient as pg
+from minisac import tabular
+from minisac.gridworlds import random_mdp
+from minisac.quiz import bank_quiz
+
+np.set_printoptions(precision=4, suppress=True)
+plt.rcParams["figure.dpi"] = 80
+
+# %% [markdown]
+# ## 1. The objective and a softmax policy
+#
+# A policy-gradient method maximises the expected discounted return from a start distribution
+# $\rho_0$,
+#
+# $$J(\theta) = \mathbb{E}_{\tau\sim\pi_\theta}\Big[\sum_{t\ge 0}\gamma^t r(s_t,a_t)\Big]
+#  = \sum_s \rho_0(s)\,V^{\pi_\theta}(s),$$
+#
+# where a trajectory $\tau = (s_0, a_0, r_0, s_1, a_1, r_1, \dots)$ is drawn by the policy and the
+# environment together. Here the policy is a **softmax over a table of logits**, one logit per
+# state and action, $\pi_\theta(a\mid s) = e^{\theta_{s,a}} / \sum_b e^{\theta_{s,b}}$: the tabular
+# stand-in for a network. In a finite MDP $V^{\pi}$ is one linear solve away, so $J(\theta)$ is
+# exact.
+#
+# We sample episodes from a small **layered** MDP (`pg.layered_mdp`): four rewarded steps through
+# layers of two states each, three actions, $\gamma = 0.9$, then an absorbing state that pays
+# nothing. Every episode ends after exactly four steps, so a sampled episode holds its whole
+# return and the estimators below are exactly unbiased. The rewards are uniform on $[1, 2)$: all
+# positive, the case where REINFORCE is at its noisiest.
+
+# %%
+mdp, start = pg.layered_mdp(
+    n_layers=4, states_per_layer=2, n_actions=3, gamma=0.9, reward_offset=1.0, seed=0
+)
+HORIZON = 4
+rng = np.random.default_rng(0)
+theta = rng.normal(scale=0.5, size=mdp.R.shape)  # the logits we differentiate at
+pi = pg.softmax_policy(theta)
+J = pg.objective(mdp, pi, start)
+
+print(
+    f"states: {mdp.n_states} (the last one absorbing), actions: {mdp.n_actions}, gamma = {mdp.gamma}"
+)
+print(f"J(theta) = {J:.6f}")
+
+# A Monte-Carlo check of the same number from 100 000 sampled episodes.
+episodes = pg.sample_episodes(mdp, pi, start, 100_000, HORIZON, rng)
+returns = (episodes.rewards * mdp.gamma ** np.arange(HORIZON)).sum(axis=1)
+std_err = returns.std() / np.sqrt(episodes.n)
+print(f"mean sampled return {returns.mean():.3f} ± {std_err:.3f} (one standard error)")
+assert abs(returns.mean() - J) < 4 * std_err
+
+# %% [markdown]
+# ## 2. The log-derivative trick and the policy-gradient theorem
+#
+# The return depends on $\theta$ only through the probabilities of the actions, and we cannot
+# differentiate a sample. The **log-derivative trick** moves the gradient onto the probability,
+# where it can be computed:
+#
+# $$\nabla_\theta\, p_\theta(x) = p_\theta(x)\,\nabla_\theta \log p_\theta(x)
+# \quad\Longrightarrow\quad
+# \nabla_\theta\, \mathbb{E}_{x\sim p_\theta}[f(x)] = \mathbb{E}_{x\sim p_\theta}\big[f(x)\,\nabla_\theta \log p_\theta(x)\big].$$
+#
+# For a trajectory, $\log p_\theta(\tau)$ is a sum of $\log\pi_\theta(a_t\mid s_t)$ and of the
+# environment's $\log P(s_{t+1}\mid s_t,a_t)$; the environment's terms do not depend on $\theta$
+# and drop out of the gradient. That is why a policy gradient needs **no model of the
+# dynamics**. $\nabla_\theta\log\pi_\theta(a\mid s)$ is called the **score**; for the softmax
+# table it is $+1-\pi(a\mid s)$ on the taken logit and $-\pi(b\mid s)$ on the other logits of $s$.
+#
+# Averaged exactly over states and actions instead of sampled, the same argument gives the
+# **policy-gradient theorem** (Sutton et al., 2000, "Policy gradient methods for reinforcement
+# learning with function approximation", NeurIPS):
+#
+# $$\nabla_\theta J = \frac{1}{1-\gamma}\,\mathbb{E}_{s\sim d^\pi,\,a\sim\pi}\big[Q^\pi(s,a)\,\nabla_\theta\log\pi_\theta(a\mid s)\big],
+# \qquad d^\pi(s) = (1-\gamma)\sum_{t\ge0}\gamma^t \Pr(s_t = s),$$
+#
+# with $d^\pi$ the **discounted state visitation** (normalised to sum to one, hence the
+# $1/(1-\gamma)$). For the softmax table it collapses to one line,
+# $\partial J/\partial\theta_{s,a} = \frac{1}{1-\gamma}\, d^\pi(s)\,\pi(a\mid s)\,A^\pi(s,a)$, with
+# the advantage $A^\pi = Q^\pi - V^\pi$ (Section 4 comes back to it). `pg.policy_gradient`
+# computes it; `pg.finite_difference_gradient` nudges each logit by $\pm 10^{-5}$ and
+# recomputes the exact $J$. The two must agree to the accuracy of the finite difference.
+
+# %%
+grad_exact = pg.policy_gradient(mdp, theta, start)
+grad_fd = pg.finite_difference_gradient(mdp, theta, start)
+print("exact gradient, layer 0 (two states x three actions):")
+print(grad_exact[:2])
+print(f"largest |exact - finite difference| over all {theta.size} logits: below 1e-9")
+assert np.abs(grad_exact - grad_fd).max() < 1e-9
+
+# The same on five random MDPs with random start distributions and random logits.
+check_rng = np.random.default_rng(1)
+for seed in range(5):
+    m = random_mdp(6, 3, gamma=0.9, seed=seed)
+    rho = check_rng.dirichlet(np.ones(6))
+    th = check_rng.normal(size=(6, 3))
+    assert np.allclose(
+        pg.policy_gradient(m, th, rho), pg.finite_difference_gradient(m, th, rho), atol=1e-8
+    )
+print("policy-gradient theorem = finite differences of the exact J on 5 random MDPs")
+
+# %% [markdown]
+# One more exact fact carries the rest of the notebook: **the score has mean zero** under the
+# policy, $\mathbb{E}_{a\sim\pi}[\nabla_\theta\log\pi_\theta(a\mid s)] = \nabla_\theta \sum_a
+# \pi_\theta(a\mid s) = \nabla_\theta 1 = 0$. For the softmax table, in each state,
+# $\sum_a \pi(a)\,(e_a - \pi) = \pi - \pi = 0$.
+
+# %%
+score_mean = np.array([pi[s] @ (np.eye(mdp.n_actions) - pi[s]) for s in range(mdp.n_states)])
+assert np.abs(score_mean).max() < 1e-15
+print("E_a[score] = 0 in every state (to within 1e-15)")
+
+# %% [markdown]
+# ## 3. REINFORCE, the reward-to-go and the baseline
+#
+# **REINFORCE** (Williams, 1992, "Simple statistical gradient-following algorithms for
+# connectionist reinforcement learning", Machine Learning 8) samples the log-derivative trick
+# directly: one episode gives the estimate
+#
+# $$\hat g_{\text{total}} = \sum_t \nabla_\theta\log\pi_\theta(a_t\mid s_t)\; R(\tau),\qquad R(\tau) = \sum_{t'}\gamma^{t'} r_{t'},$$
+#
+# and the update $\theta \leftarrow \theta + \eta\,\hat g$ is stochastic gradient *ascent*. An
+# action followed by a high return becomes more likely. Two refinements remove noise without
+# changing the mean:
+#
+# * **Reward-to-go (causality).** An action cannot change rewards that came before it, so those
+#   rewards only add noise to its credit: their product with the score has mean zero. Keep only
+#   what follows, $\gamma^t G_t$ with $G_t = \sum_{t'\ge t}\gamma^{t'-t}r_{t'}$.
+# * **Baseline.** Subtract from $G_t$ anything $b(s_t)$ that does not depend on the action:
+#   $\mathbb{E}_a[b(s)\,\nabla\log\pi(a\mid s)] = b(s)\cdot 0 = 0$, so the mean is unchanged. With
+#   all rewards positive, every sampled action is pushed up and only the sizes differ; a baseline
+#   turns that into "better or worse than usual". The usual choice is $b = V^\pi$.
+#
+# We take 20 000 episodes, turn each into one gradient estimate of each kind (`pg.reinforce_estimates`),
+# and compare their mean with the exact gradient and their spread with each other. The spread is
+# the **total variance**, the sum over all 27 logits of the variance of one episode's estimate.
+# A constant baseline $b = J(\theta)$ is there for comparison.
+
+# %%
+V = pg.state_values(mdp, pi)
+A = pg.advantage(mdp, pi)
+batch = pg.sample_episodes(mdp, pi, start, 20_000, HORIZON, np.random.default_rng(2))
+
+estimators = {
+    "total return R(tau)": pg.reinforce_estimates(batch, pi, mdp.gamma, "total"),
+    "reward-to-go G_t": pg.reinforce_estimates(batch, pi, mdp.gamma, "reward_to_go"),
+    "G_t - constant b = J": pg.reinforce_estimates(
+        batch, pi, mdp.gamma, "baseline", V=np.full(mdp.n_states, J)
+    ),
+    "G_t - V(s_t)": pg.reinforce_estimates(batch, pi, mdp.gamma, "baseline", V=V),
+    "advantage A(s_t, a_t)": pg.reinforce_estimates(batch, pi, mdp.gamma, "advantage", A=A),
+}
+total_variance = {}
+print(f"{'estimator':24s} {'largest |bias| / std err':>25s} {'total variance':>15s}")
+for name, est in estimators.items():
+    std_err = est.std(axis=0) / np.sqrt(batch.n)
+    z = np.abs(est.mean(axis=0) - grad_exact) / np.where(std_err > 0, std_err, 1.0)
+    total_variance[name] = est.var(axis=0).sum()
+    # Unbiased: over 27 logits, the largest deviation stays within a few standard errors.
+    assert z.max() < 4.5, name
+    print(f"{name:24s} {z.max():25.1f} {total_variance[name]:15.3g}")
+
+tv = list(total_variance.values())
+assert tv[0] > 2 * tv[1] > 4 * tv[3] and tv[3] > tv[4]  # each refinement removes noise
+assert tv[2] > tv[3]  # the state-dependent baseline V beats the constant baseline J here
+
+# %%
+fig, ax = plt.subplots(figsize=(7, 3))
+ax.barh(list(total_variance)[::-1], tv[::-1], color="tab:blue")
+ax.set_xscale("log")
+ax.set_xlabel("total variance of one episode's gradient estimate (log scale)")
+ax.set_title("same mean, less noise: from the total return to the advantage")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# All five estimators are unbiased, and their noise differs by orders of magnitude. The reward-to-go
+# removes more than half the variance of the total return, and subtracting $V^\pi(s_t)$ removes
+# most of what is left. Since the variance of an average of $n$ episodes is the variance of one
+# divided by $n$, a hundredfold variance reduction is worth a hundredfold more episodes.
+#
+# ## 4. The advantage, and the critic
+#
+# The last row uses the exact **advantage** $A^\pi(s,a) = Q^\pi(s,a) - V^\pi(s)$: how much better
+# action $a$ is than the policy's average in $s$. It is what $G_t - V(s_t)$ estimates, with the
+# randomness of everything after step $t$ averaged away, which is why it is quieter still. It
+# always averages to zero under the policy, $\sum_a \pi(a\mid s)A^\pi(s,a) = 0$. In practice
+# nobody knows $A^\pi$; an **actor-critic** method learns a critic ($V$ or $Q$) to estimate it,
+# and trades a little bias for this lower variance. SAC is an actor-critic method.
+
+# %%
+assert np.allclose((pi * A).sum(axis=1), 0.0, atol=1e-12)
+s0 = 0
+print(f"state {s0}: pi = {pi[s0]}, Q = {pg.q_values(mdp, pi)[s0]}, V = {V[s0]:.4f}")
+print(f"         A = Q - V = {A[s0]}; sum_a pi A = 0 (to within 1e-12) in every state")
+
+# %% [markdown]
+# Climbing the exact gradient is the noiseless limit of all these estimators. One hundred steps
+# of gradient ascent on $J(\theta)$ with step size 2 approach the optimal return, which hard value
+# iteration computes on its own: a policy gradient is a slow, smooth form of policy iteration.
+
+# %%
+_, V_opt = tabular.value_iteration(mdp)
+J_opt = float(start @ V_opt)
+th = np.zeros_like(theta)
+curve = [pg.objective(mdp, pg.softmax_policy(th), start)]
+for _ in range(100):
+    th = th + 2.0 * pg.policy_gradient(mdp, th, start)
+    curve.append(pg.objective(mdp, pg.softmax_policy(th), start))
+curve = np.array(curve)
+print(f"J at the uniform policy {curve[0]:.4f}, after 100 exact gradient steps {curve[-1]:.4f}")
+print(f"optimal J from value iteration {J_opt:.4f}")
+assert np.all(np.diff(curve) > 0) and J_opt - curve[-1] < 0.05 * (J_opt - curve[0])
+
+# %% [markdown]
+# ## 5. On-policy, off-policy and importance sampling
+#
+# Every estimator above needs episodes of the **current** policy. After one gradient step the
+# policy has changed and the episodes describe a policy that no longer exists: an **on-policy**
+# method throws them away and samples afresh, which is why REINFORCE needs so many episodes. An
+# **off-policy** method learns from data of other, older policies (SAC keeps them in a replay
+# buffer).
+#
+# The textbook way to reuse a behaviour policy $\beta$'s episodes for a target policy $\pi$ is
+# **importance sampling**: weight each episode by how much more likely it is under $\pi$,
+#
+# $$J(\pi) = \mathbb{E}_{\tau\sim\beta}\big[w(\tau)\,R(\tau)\big],\qquad
+# w(\tau) = \prod_t \frac{\pi(a_t\mid s_t)}{\beta(a_t\mid s_t)}.$$
+#
+# The environment's probabilities cancel in the ratio, so no model is needed here either. It is
+# unbiased, but the weights multiply over the episode: their second moment $\mathbb{E}[w^2]$,
+# computed exactly by `pg.importance_second_moment`, grows with the distance between the
+# policies, and about $n / \mathbb{E}[w^2]$ of $n$ episodes' worth of information is left (the
+# **effective sample size**). We move the target away from the behaviour policy, $\pi_\lambda =
+# \mathrm{softmax}(\theta + \lambda\,\Delta)$ for one fixed random direction $\Delta$.
+
+# %%
+behaviour = pi
+direction = np.random.default_rng(3).normal(size=theta.shape)
+off_batch = pg.sample_episodes(mdp, behaviour, start, 100_000, HORIZON, np.random.default_rng(4))
+off_returns = (off_batch.rewards * mdp.gamma ** np.arange(HORIZON)).sum(axis=1)
+
+print(" lambda  max KL   J(target)  IS estimate ± std err   E[w^2]  effective fraction")
+second_moments = []
+for lam in [0.0, 0.5, 1.0, 2.0]:
+    target = pg.softmax_policy(theta + lam * direction)
+    w = pg.importance_weights(off_batch, target, behaviour)
+    est = w * off_returns
+    std_err = est.std() / np.sqrt(off_batch.n)
+    J_target = pg.objective(mdp, target, start)
+    m2 = pg.importance_second_moment(mdp, target, behaviour, start, HORIZON)
+    second_moments.append(m2)
+    assert abs(est.mean() - J_target) < 4.5 * std_err + 1e-12  # unbiased
+    print(
+        f"{lam:6.1f}  {pg.max_kl(behaviour, target):6.3f}   {J_target:7.4f}"
+        f"   {est.mean():7.3f} ± {std_err:.3f}      {m2:7.2f}   {1 / m2:.3f}"
+    )
+assert np.all(np.diff(second_moments) > 0) and np.isclose(second_moments[0], 1.0)
+
+# %% [markdown]
+# (The sampled column agrees with the exact $J$ of the target within its standard error, and its
+# standard error grows as the target moves away.) The horizon makes it worse: the per-step
+# ratios multiply, so for a fixed per-step mismatch $\mathbb{E}[w^2]$ grows **exponentially**
+# with the number of steps. Below, the same per-state policies on layered MDPs of 1 to 8 layers.
+
+# %%
+horizons = np.arange(1, 9)
+m2_by_horizon = []
+for H in horizons:
+    m_H, start_H = pg.layered_mdp(n_layers=int(H), states_per_layer=2, n_actions=3, seed=0)
+    b_H = pg.softmax_policy(np.zeros(m_H.R.shape))
+    t_H = pg.softmax_policy(np.tile([0.5, 0.0, -0.5], (m_H.n_states, 1)))
+    m2_by_horizon.append(pg.importance_second_moment(m_H, t_H, b_H, start_H, int(H)))
+m2_by_horizon = np.array(m2_by_horizon)
+growth = m2_by_horizon[1:] / m2_by_horizon[:-1]
+print("E[w^2] for 1..8 steps:", np.round(m2_by_horizon, 3))
+print(f"ratio from one horizon to the next: {growth.min():.4f} .. {growth.max():.4f}")
+assert np.allclose(growth, growth[0])  # the same factor per step: exponential growth
+
+# %%
+fig, ax = plt.subplots(figsize=(5, 3))
+ax.semilogy(horizons, m2_by_horizon, "o-")
+ax.set_xlabel("episode length (steps)")
+ax.set_ylabel(r"$\mathbb{E}_\beta[w^2]$ (log scale)")
+ax.set_title("importance weights: variance grows exponentially with the horizon")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Every step multiplies $\mathbb{E}[w^2]$ by the same factor here (the policies are the same in
+# every state, and $\sum_a \pi^2/\beta$ is the per-step factor). That is why long-horizon
+# off-policy learning does not reweight whole episodes. SAC sidesteps it altogether: its critic
+# learns $Q(s,a)$ from single transitions $(s, a, r, s')$, and a one-step Bellman target needs no
+# ratio for the action already taken; the next action is drawn fresh from the current policy.
+#
+# ## 6. The performance difference lemma
+#
+# How much better is a new policy $\pi'$ than the old $\pi$? The **performance difference lemma**
+# (Kakade and Langford, 2002, "Approximately optimal approximate reinforcement learning", ICML)
+# answers exactly:
+#
+# $$J(\pi') - J(\pi) = \frac{1}{1-\gamma}\,\mathbb{E}_{s\sim d^{\pi'},\,a\sim\pi'}\big[A^\pi(s,a)\big].$$
+#
+# The proof is a telescoping sum: along a trajectory of $\pi'$, $\sum_t \gamma^t A^\pi(s_t,a_t)$
+# has expectation $\sum_t \gamma^t\,\mathbb{E}[r_t + \gamma V^\pi(s_{t+1}) - V^\pi(s_t)]$; the
+# $V^\pi$ terms cancel in pairs, leaving $J(\pi') - \mathbb{E}[V^\pi(s_0)] = J(\pi') - J(\pi)$. It
+# links policy gradients to policy iteration: if $\pi'$ never picks actions of negative advantage,
+# it is at least as good (the classic policy-improvement theorem). We check it on random pairs of
+# policies on a random MDP.
+
+# %%
+pdl_mdp = random_mdp(8, 3, gamma=0.9, seed=0)
+pdl_start = np.full(8, 1 / 8)
+pdl_rng = np.random.default_rng(5)
+theta_old = pdl_rng.normal(size=(8, 3))
+pi_old = pg.softmax_policy(theta_old)
+J_old = pg.objective(pdl_mdp, pi_old, pdl_start)
+worst = 0.0
+for _ in range(200):
+    pi_new = pg.softmax_policy(pdl_rng.normal(scale=2.0, size=(8, 3)))
+    gap = pg.objective(pdl_mdp, pi_new, pdl_start) - J_old
+    worst = max(worst, abs(gap - pg.performance_difference(pdl_mdp, pi_new, pi_old, pdl_start)))
+assert worst < 1e-10
+print("J(new) - J(old) = the performance difference lemma, to within 1e-10, for 200 random pairs")
+
+# %% [markdown]
+# ### The state-distribution mismatch and the surrogate objective
+#
+# The lemma is exact but not usable as it stands: its states come from $d^{\pi'}$, the visitation
+# of the policy we are trying to find, and we only have data of $\pi$. The actions can be
+# reweighted ($\mathbb{E}_{a\sim\pi'}[A] = \mathbb{E}_{a\sim\pi}[\frac{\pi'}{\pi}A]$, one ratio per
+# step, no product); the states cannot. Replacing $d^{\pi'}$ by $d^{\pi}$ gives the **surrogate
+# objective**
+#
+# $$L_\pi(\pi') = J(\pi) + \frac{1}{1-\gamma}\,\mathbb{E}_{s\sim d^{\pi},\,a\sim\pi}\Big[\frac{\pi'(a\mid s)}{\pi(a\mid s)}A^\pi(s,a)\Big],$$
+#
+# computable from the old policy's data. It equals $J$ at $\pi' = \pi$ and has the **same
+# gradient** there (the visitation's own change only enters at second order), so a small step
+# on $L$ is a policy-gradient step. Far from $\pi$ the two part ways, because $d^{\pi'}$ and
+# $d^\pi$ do. We draw 600 new policies at all distances from $\pi$ and compare the predicted gain
+# $L_\pi(\pi') - J(\pi)$ with the true one.
+
+# %%
+eps = 1e-5
+grad_L = np.zeros_like(theta_old)
+for index in np.ndindex(theta_old.shape):
+    step = np.zeros_like(theta_old)
+    step[index] = eps
+    up = pg.surrogate(pdl_mdp, pg.softmax_policy(theta_old + step), pi_old, pdl_start)
+    down = pg.surrogate(pdl_mdp, pg.softmax_policy(theta_old - step), pi_old, pdl_start)
+    grad_L[index] = (up - down) / (2 * eps)
+assert np.allclose(grad_L, pg.policy_gradient(pdl_mdp, theta_old, pdl_start), atol=1e-8)
+print("gradient of the surrogate at the old policy = the exact policy gradient")
+
+rows = []
+for scale in np.logspace(-2, 1, 600):
+    pi_new = pg.softmax_policy(theta_old + scale * pdl_rng.normal(size=theta_old.shape))
+    d_shift = (
+        0.5
+        * np.abs(
+            pg.visitation(pdl_mdp, pi_new, pdl_start) - pg.visitation(pdl_mdp, pi_old, pdl_start)
+        ).sum()
+    )
+    rows.append(
+        (
+            pg.max_kl(pi_old, pi_new),
+            d_shift,
+            pg.surrogate(pdl_mdp, pi_new, pi_old, pdl_start) - J_old,
+            pg.objective(pdl_mdp, pi_new, pdl_start) - J_old,
+            pg.trpo_lower_bound(pdl_mdp, pi_new, pi_old, pdl_start) - J_old,
+        )
+    )
+kl, d_shift, predicted, actual, bound = np.array(rows).T
+wrong_sign = np.sign(predicted) != np.sign(actual)
+print("max KL       policies  largest visitation shift (TV)  largest |L - J|  wrong sign")
+for lo, hi in [(0, 0.01), (0.01, 0.1), (0.1, 1), (1, np.inf)]:
+    sel = (kl >= lo) & (kl < hi)
+    print(
+        f"[{lo:g}, {hi:g})".ljust(12)
+        + f"{sel.sum():9d}  {d_shift[sel].max():29.3f}  {np.abs(predicted - actual)[sel].max():15.3f}"
+        + f"  {wrong_sign[sel].sum():10d}"
+    )
+near, far = kl < 0.1, kl >= 1
+worst_far = np.argmax(np.where(far & wrong_sign, predicted - actual, -np.inf))
+print(
+    f"worst far case: the surrogate promises {predicted[worst_far]:+.2f}, the true change is"
+    f" {actual[worst_far]:+.2f}"
+)
+assert np.abs(predicted - actual)[near].max() < 0.05
+assert np.all(np.abs(actual[near & wrong_sign]) < 0.01)  # near pi, only for tiny changes
+assert far.sum() == 179 and (far & wrong_sign).sum() == 10
+assert round(predicted[worst_far], 2) == 0.79 and round(actual[worst_far], 2) == -1.07
+assert np.all(actual >= bound)  # TRPO's lower bound holds for every pair
+assert np.all(bound < 0)  # ... and never certifies a gain: its constant is huge
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+ax = axes[0]
+ax.loglog(kl, np.abs(predicted - actual) + 1e-16, ".", ms=3)
+ax.set_xlabel(r"$D_{KL}^{max}(\pi, \pi')$")
+ax.set_ylabel(r"$|L_\pi(\pi') - J(\pi')|$")
+ax.set_title("the surrogate is exact to first order only")
+ax = axes[1]
+ax.scatter(predicted, actual, c=np.log10(kl + 1e-12), s=6, cmap="viridis")
+lim = np.abs(np.concatenate([predicted, actual])).max()
+ax.plot([-lim, lim], [-lim, lim], "k--", lw=1)
+ax.axhline(0, color="grey", lw=0.5)
+ax.axvline(0, color="grey", lw=0.5)
+ax.set_xlabel(r"predicted gain $L_\pi(\pi') - J(\pi)$")
+ax.set_ylabel(r"true gain $J(\pi') - J(\pi)$")
+ax.set_title("colour: log10 max KL; off the diagonal far from $\\pi$")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Close to $\pi$ (maximum KL below 0.1) the surrogate is off by less than 0.05, and it gets the
+# sign of the change wrong only where the change itself is tiny (below 0.01). Beyond a KL of 1 it
+# gets the sign wrong for 10 of the 179 new policies, and the worst of them promises a gain of
+# 0.79 and delivers a loss of 1.07. So a large step on the surrogate can make the policy worse,
+# even with exact advantages.
+# The gap grows with the visitation shift, which accumulates over the steps of an episode: a new
+# policy's state distribution drifts further from the old one the longer it acts.
+#
+# ### TRPO and PPO, and why SAC goes off-policy instead
+#
+# **TRPO** (Schulman et al., 2015, "Trust Region Policy Optimization", ICML) turns this into an
+# algorithm. Its Theorem 1 bounds the damage: $J(\pi') \ge L_\pi(\pi') - C\,D_{KL}^{\max}(\pi,\pi')$
+# with $C = 4\epsilon\gamma/(1-\gamma)^2$ and $\epsilon = \max_{s,a}|A^\pi(s,a)|$, so maximising the
+# right-hand side can only improve $J$. The bound held for all 600 pairs above, and never promised
+# a gain: with $\gamma = 0.9$ the constant is several hundred times $\epsilon$. So TRPO maximises
+# $L$ subject to an average KL of at most a small $\delta$ (0.01 in the paper's experiments), a
+# **trust region** measured in how much the policy's behaviour changes rather than in how far its
+# parameters move. **PPO** (Schulman et al., 2017, "Proximal Policy Optimization Algorithms",
+# arXiv:1707.06347) gets a similar effect more cheaply by clipping the ratio $\pi'/\pi$ to
+# $[1-\epsilon, 1+\epsilon]$ ($\epsilon = 0.2$) inside the surrogate. Both stay **on-policy**:
+# the surrogate is only trusted near the policy that collected the data, so the data is thrown
+# away after a few epochs. SAC takes the other road. It learns a critic $Q(s,a)$ by one-step soft
+# Bellman backups, which hold for transitions of any policy, so a replay buffer can keep every
+# transition ever collected; the actor then follows the critic's gradient through the
+# reparameterisation trick (notebook 01) instead of the score function. The price is a learned
+# critic that can be wrong, which notebooks 03 to 06 deal with.
+#
+# ## 7. Quiz
+
+# %%
+quiz = bank_quiz(
+    ids=[
+        "pg-logderiv-trick",
+        "pg-no-model",
+        "pg-reinforce-variance",
+        "pg-rtg-causality",
+        "pg-baseline-unbiased",
+        "pg-advantage-definition",
+        "pg-is-ratio",
+        "pg-is-horizon",
+        "pg-pdl-which-policy",
+        "pg-surrogate-gradient",
+        "pg-trpo-constraint",
+        "pg-sac-off-policy",
+    ],
+    title="Notebook 00b quiz: policy gradients",
+    shuffle=0,
+)
+quiz.show()
+
+# %% [markdown]
+# The feedback a student would see for choosing option A of question 1:
+
+# %%
+print(quiz.check(0, 0))
