@@ -29,7 +29,7 @@
 #    objective, which is a KL divergence that seeks modes.
 # 6. A short **quiz**.
 #
-# The exercises for this stage are in `exercises/01_gaussian_policies_exercises.ipynb`:
+# The exercises for this notebook are in `exercises/01_gaussian_policies_exercises.ipynb`:
 # there you write these pieces yourself. Here we use the reference implementation,
 # `minisac.distributions`.
 
@@ -47,7 +47,7 @@ from minisac.distributions import (
     gaussian_log_prob,
     log1m_tanh_sq,
 )
-from minisac.quiz import Question, Quiz
+from minisac.quiz import Question, Quiz, bank_quiz
 from minisac.widgets import slider
 
 torch.set_num_threads(1)
@@ -266,6 +266,15 @@ for name in ESTIMATORS:
     print(f"{name:40s} {by_dimension[1][name][1]:14.3f} {by_dimension[64][name][1]:15.3f}")
 print(f"theory for the reparameterised estimator: 4σ²/N = {4 * SIGMA**2 / 16:.4f} at every d")
 
+# How fast the score-function variance grows: f(a) has mean ‖μ‖² + dσ² = 1.25 d, and every
+# coordinate's score (variance 1/σ²) is multiplied by it, so for large d the variance per
+# coordinate approaches (1.25 d)² / (σ² N), which grows like d², not like d.
+sf_variance = {d: by_dimension[d][ESTIMATORS[0]][1] for d in DIMENSIONS}
+growth = sf_variance[64] / sf_variance[1]
+print(f"score function, d = 1 to d = 64: variance x{growth:.0f} (x64 would be linear in d)")
+assert 64 * 4 < growth < 64**2 and round(growth, -2) == 1200
+assert abs(sf_variance[64] / ((1.25 * 64) ** 2 / (SIGMA**2 * 16)) - 1) < 0.1
+
 # %%
 styles = {
     ESTIMATORS[0]: dict(color="C3", marker="o"),
@@ -319,9 +328,12 @@ plt.show()
 #   reparameterised estimator matches its theory $4\sigma^2/N$ and **does not depend on the
 #   action dimension**: coordinate $j$ of $\hat g_{\text{RP}}$ only sees the noise of
 #   coordinate $j$. The score-function estimator multiplies each coordinate's score by the
-#   *whole* $f(a)$, which carries the noise of all $d$ coordinates, so its variance grows
-#   with $d$. The oracle baseline helps a lot, yet at $d = 64$ it is still hundreds of times
-#   noisier than the pathwise gradient.
+#   *whole* $f(a)$, which carries the noise of all $d$ coordinates and whose size grows with
+#   $d$ (its mean is $1.25\,d$ here), so its variance grows faster than $d$: from $d = 1$ to
+#   $d = 64$ by a factor of about 1 200 rather than 64, on its way to the $d^2$ growth of
+#   $(1.25\,d)^2/(\sigma^2 N)$, which it is within 10 % of at $d = 64$. The oracle baseline
+#   helps a lot, yet at $d = 64$ it is still hundreds of times noisier than the pathwise
+#   gradient.
 #
 # This is the design choice behind SAC's actor update. SAC has a differentiable critic, so it
 # can use the low-variance pathwise gradient: sample
@@ -563,8 +575,14 @@ print(
 # Which one does the temperature see? SAC tunes $\alpha$ so that the policy's entropy stays
 # near a target, by default $-d$ (minus one nat per action dimension).
 # **minisac tunes against the entropy in $[-1,1]$ units**, so $-17$ means the same spread for
-# every environment, whatever its bounds (Stable-Baselines3 and CleanRL do the same by
-# rescaling the action space). Had we measured entropy in HumanoidStandup's units, the
+# every environment, whatever its bounds. Stable-Baselines3 does the same: its SAC computes
+# $\log\pi$ of the squashed Gaussian in $[-1,1]$ and rescales actions only to step the
+# environment (`stable_baselines3/sac/sac.py`). CleanRL does not: its
+# `cleanrl/sac_continuous_action.py` (commit `004f8a0`) subtracts
+# `log(action_scale * (1 - y²) + 1e-6)` from the Gaussian log-density, which is the log-density
+# of the action in the environment's units, and targets $-d$ with it. That is the case this cell
+# warns about (`tests/test_nb01_claims.py` checks that this formula gives our environment-unit
+# log-density). Had we measured entropy in HumanoidStandup's units, the
 # target $-17$ would correspond to $-17 + 15.58 = -1.42$ nats in $[-1,1]$ units: a far wider
 # policy, chosen by an accident of units. In one dimension the picture is just a rescaling
 # of the axis; the density gets taller by $1/0.4$ because the same probability sits on a
@@ -588,8 +606,8 @@ plt.show()
 # %% [markdown]
 # ## 5. Why entropy, and why a softmax policy
 #
-# In stage 0 we saw that, for a fixed soft $Q$, the best policy in the maximum-entropy sense
-# is the **Boltzmann** (softmax) policy
+# For a fixed soft $Q$, the best policy in the maximum-entropy sense is the **Boltzmann**
+# (softmax) policy (notebook 02 derives it on finite MDPs and checks it exactly)
 #
 # $$p_\alpha(a) = \frac{\exp\big(Q(a)/\alpha\big)}{Z_\alpha}, \qquad Z_\alpha = \int\exp\big(Q(a)/\alpha\big)\,da .$$
 #
@@ -819,7 +837,8 @@ slider(draw_alpha, name="alpha", values=ALPHAS, value=0.2)
 # %% [markdown]
 # ## 6. Quiz
 #
-# Five questions about this notebook. In JupyterLab, choose an answer and press *Check*; every
+# Nine questions about this notebook: five written for it here, four more from the course's
+# question bank (`minisac/questions`). In JupyterLab, choose an answer and press *Check*; every
 # option, right or wrong, comes with an explanation.
 
 # %%
@@ -924,8 +943,11 @@ quiz = Quiz(
                 "Scaling the action adds a constant to the entropy; it does not multiply it.",
             ],
         ),
-    ],
-    title="Stage 1 quiz: Gaussian policies and entropy",
+    ]
+    + bank_quiz(
+        ids=["gp-score-dimension", "gp-tanh-correction", "gp-target-entropy-units", "gp-rsample"]
+    ).questions,
+    title="Notebook 01 quiz: Gaussian policies and entropy",
 )
 quiz.show()
 
@@ -953,4 +975,5 @@ print(quiz.check(3, 0))
 #
 # **Next:** the exercise sheet `exercises/01_gaussian_policies_exercises.ipynb`, where you
 # write the log-likelihood, the reparameterised sample, the $\tanh$ correction, the squashed
-# log-prob and the entropy estimate yourself. Then stage 2 trains this policy against a critic.
+# log-prob and the entropy estimate yourself. Then notebook 03 trains this policy against a
+# critic.
