@@ -45,7 +45,7 @@ from minisac.gridworlds import (
     route_probabilities,
     two_path_gridworld,
 )
-from minisac.quiz import Question, Quiz
+from minisac.quiz import Question, Quiz, bank_quiz
 from minisac.widgets import slider
 
 np.set_printoptions(precision=4, suppress=True)
@@ -455,9 +455,12 @@ plt.show()
 # inequality, and the repeated backups converge to $Q^{\pi_{\text{new}}}$ by Lemma 1.
 #
 # `history.min_improvement[k]` is $\min_{s,a}\big(Q^{\pi_{k+1}} - Q^{\pi_k}\big)$: Lemma 2 says it is
-# never negative. (On the gridworld it is exactly $0$ up to rounding, because the goal's values
-# never change; the random MDPs show strictly positive steps.) We start from random policies so
-# that there is something to improve.
+# never negative. We start from random policies so that there is something to improve. (On the
+# gridworld only the first step is strictly positive everywhere: the random starting policy is
+# not uniform at the absorbing goal either, and improving it there raises every goal value.
+# From the second step on the goal's policy is uniform and its values never change again, so
+# the minimum is $0$ up to rounding, below $10^{-12}$. The random MDPs show strictly positive
+# minimum steps until they converge.)
 
 # %%
 rng = np.random.default_rng(4)
@@ -470,6 +473,10 @@ for name, m, a in [
         pi_init = rng.dirichlet(np.ones(m.n_actions), size=m.n_states)
         _, _, hist = tabular.soft_policy_iteration(m, a, pi0=pi_init, return_history=True)
         assert np.all(hist.min_improvement >= -1e-10), (name, trial)
+        if name == "gridworld":  # the sentence above: positive first step, then 0 (the goal)
+            assert hist.min_improvement[0] > 0.1 and np.all(
+                np.abs(hist.min_improvement[1:]) < 1e-12
+            ), trial
         # Step (i) of the proof: one backup with the new policy already lifts the old Q.
         for Q_old, pi_new in zip(hist.Q[:-1], hist.pi[1:]):
             lifted = tabular.soft_bellman_operator(m, Q_old, pi_new, a)
@@ -799,11 +806,15 @@ for name, pi in policies.items():
 assert tabular.expected_return(blocked.mdp, robustness["hard"][0], start_blocked) == 0.0
 assert robustness["hard"][1].max() == 0.0  # the hard agent never arrives
 assert robustness["soft, α = 0.1"][1][-1] > 0.2
+# Where the hard agent gets stuck: at (5, 2), pushing right into the wall at (5, 3).
+stuck = blocked.state_of(5, 2)
+assert BOTTOM_ROUTE_CELL == (5, 3) and BOTTOM_ROUTE_CELL not in blocked.cells
+assert robustness["hard"][0][stuck, ACTIONS.index("right")] == 1.0
 
 # %% [markdown]
-# The hard policy's return collapses to **exactly zero**: it walks down and along the bottom,
-# then pushes right into the new wall at $(5, 2)$ forever, because the only action it knows there
-# is "right". The soft policies keep some return. They still mostly push into the wall too, but
+# The hard policy's return collapses to **exactly zero**: it walks down and along the bottom to
+# $(5, 2)$, then pushes right into the new wall at $(5, 3)$ (`BOTTOM_ROUTE_CELL`) forever,
+# because the only action it knows there is "right". The soft policies keep some return. They still mostly push into the wall too, but
 # every action keeps some probability, so each time they are stuck there is a chance to back off,
 # and some of the time they go up and over the top. A policy with every action possible in every
 # state reaches the goal eventually with probability one, however long that takes.
@@ -1028,7 +1039,10 @@ quiz = Quiz(
                 "gets there later on average.",
             ],
         ),
-    ],
+    ]
+    + bank_quiz(
+        ids=["sv-q-entropy", "l1-augmented-reward", "l2-monotone", "t1-finite-actions"]
+    ).questions,
     title="Notebook 02: maximum-entropy RL",
 )
 quiz.show()

@@ -9,12 +9,12 @@
 # %% [markdown]
 # # 07 · Review quiz
 #
-# Fourteen questions spanning the whole course, in four parts: policy gradients and their variance, maximum entropy, soft policy iteration and its convergence argument, and the design choices of SAC. Every option has an explanation, right or wrong, so a wrong answer teaches as much as a right one. Run each cell in JupyterLab to answer; without a kernel you see the questions only.
+# Twenty-eight questions spanning the whole course, in five parts: policy gradients and their variance, maximum entropy, soft policy iteration and its convergence argument, the design choices of SAC, and two questions drawn from the course's question bank (`minisac/questions`) for every notebook from 00b to 06. Every option has an explanation, right or wrong, so a wrong answer teaches as much as a right one. Run each cell in JupyterLab to answer; without a kernel you see the questions only.
 #
 # After the quizzes, a few cells check with `minisac` the facts that the explanations rely on, so that the answers are not just words.
 
 # %%
-from minisac.quiz import Question, Quiz
+from minisac.quiz import Question, Quiz, sample_bank
 
 # %% [markdown]
 # ## 1. Policy gradients and their variance
@@ -26,18 +26,20 @@ policy_gradients = Quiz(
             "The score-function (REINFORCE) estimator of ∇_θ E_π[f(a)] averages f(a) ∇_θ log π_θ(a). "
             "Why does its variance usually grow with the action dimension?",
             [
-                "Because ∇ log π sums one term per dimension, and each adds its own noise, while f(a) scales all of them",
+                "Because every coordinate's score is multiplied by the whole f(a), which carries the noise of all d coordinates and grows with d",
                 "Because the estimator is biased in high dimension",
                 "Because log π cannot be computed for more than one dimension",
                 "It does not: the variance is independent of the dimension",
             ],
             0,
             [
-                "Right. For a diagonal Gaussian the score is a sum of d independent terms, and every one is "
-                "multiplied by the same noisy f(a): the noise adds up. Notebook 01 measured it.",
+                "Right. Coordinate j of f(a) ∇ log π(a) picks up the fluctuations of every coordinate through f, "
+                "and f itself grows with d (its mean is 1.25 d in notebook 01), so the variance per coordinate "
+                "grows faster than d. The reparameterised estimator's coordinate j only sees coordinate j.",
                 "The score-function estimator is unbiased in any dimension; its problem is variance.",
                 "A diagonal Gaussian's log-density is a sum over dimensions and is easy to compute.",
-                "Notebook 01 measured it growing roughly linearly with d at a fixed number of samples.",
+                "Notebook 01 measured it at N = 16: from 1.393 at d = 1 to 1643.387 at d = 64, about 1 200 "
+                "times larger, faster than linear growth (64 times) and on its way to d².",
             ],
         ),
         Question(
@@ -302,6 +304,23 @@ sac_design = Quiz(
     shuffle=4,
 )
 sac_design.show()
+
+# %% [markdown]
+# ## 5. Every notebook
+#
+# Two questions from each notebook's part of the question bank, drawn once with a fixed seed
+# (`sample_bank(2, seed=7)`; change the seed for a different review). Notebook 00 checks the setup
+# and has no questions.
+
+# %%
+review = sample_bank(per_notebook=2, seed=7)
+every_notebook = Quiz(review, title="5. Every notebook", shuffle=5)
+every_notebook.show()
+
+# %%
+drawn = sorted({q.notebook for q in review})
+print("notebooks sampled:", ", ".join(drawn))
+assert drawn == ["00b", "01", "02", "03", "04", "05", "06"] and len(review) == 14
 
 # %% [markdown]
 # ## The facts behind the answers

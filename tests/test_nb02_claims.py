@@ -157,3 +157,24 @@ def test_blocking_the_bottom_route_breaks_the_hard_policy_not_the_soft_one(grid)
         grid.mdp.gamma**8
     )
     assert route_probabilities(blocked, pi_replanned, [TOP_ROUTE_CELL])[0] == pytest.approx(1.0)
+
+
+def test_lemma2_on_the_gridworld_first_step_positive_then_zero(grid):
+    """Section 5.2: from a random policy, the first improvement is strictly positive everywhere
+    (the goal's random policy becomes uniform), every later one has minimum 0 up to rounding."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        pi0 = rng.dirichlet(np.ones(4), size=grid.mdp.n_states)
+        _, _, hist = tabular.soft_policy_iteration(grid.mdp, 0.1, pi0=pi0, return_history=True)
+        assert hist.min_improvement[0] > 0.1
+        assert np.all(np.abs(hist.min_improvement[1:]) < 1e-12)
+
+
+def test_blocked_route_wall_is_at_5_3_and_the_hard_agent_sticks_at_5_2(grid):
+    blocked = grid.with_walls(BOTTOM_ROUTE_CELL)
+    assert BOTTOM_ROUTE_CELL == (5, 3) and BOTTOM_ROUTE_CELL not in blocked.cells
+    Q_hard, _ = tabular.value_iteration(grid.mdp)
+    pi_b = transfer_policy(tabular.greedy_policy(Q_hard), grid, blocked)
+    d = tabular.state_distribution(blocked.mdp, pi_b, blocked.start_distribution)
+    assert blocked.cells[int(np.argmax(d))] == (5, 2)
+    assert pi_b[blocked.state_of(5, 2)].tolist() == [0.0, 0.0, 0.0, 1.0]  # always "right"
