@@ -56,8 +56,8 @@ def _require_browser() -> None:
     problem = None
     if not CHROMIUM.exists():
         problem = (
-            f"Chromium not found at {CHROMIUM}: install it with "
-            "`apt-get install -y chromium` (or set MINISAC_CHROMIUM)"
+            f"browser tests skipped: Chromium not found at {CHROMIUM}; enable them with "
+            "`sudo make browser` (Debian's chromium) or MINISAC_CHROMIUM=/path/to/chromium"
         )
     else:
         try:
