@@ -1,0 +1,516 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Exercise 05 — the capstone: your own SAC, from scratch, learning Pendulum
+#
+# Until now you wrote SAC's equations and let minisac hold the rest. Here you write the rest:
+# the map to the environment's bounds, the two networks, the three continuous losses, the Polyak
+# average, the replay buffer, evaluation, the training loop and the agent that ties them
+# together. Then your agent — **only your code**, no `minisac.sac`, `minisac.train`,
+# `minisac.nets` or `minisac.losses` — trains on `Pendulum-v1`, and its learning curve is drawn
+# live beside the shipped minisac run with the same settings.
+#
+# Fill in every cell marked `# YOUR CODE HERE`, run it, then run the check below it. Each check
+# runs your code on seeded inputs, compares with its own reference and, when they disagree,
+# names the mistake that most likely explains the difference. Work top to bottom: later pieces
+# use earlier ones. The last check (section 11) re-checks every piece your agent uses, then
+# trains it for 6000 steps (about 2 minutes on a laptop CPU).
+#
+# Everything is float32 in training; the checks use float64 and compare at 1e-6, which any
+# correct float32-style formula meets in float64. Inputs are never modified in place unless the
+# exercise says so.
+
+# %%
+import copy
+
+import numpy as np
+import torch
+from torch import nn
+
+import minisac.check.stage4 as check
+from minisac.distributions import TanhNormal
+
+torch.set_num_threads(1)
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # bounds on log σ: σ ∈ [0.0067, 7.39]
+LEARNING_STARTS = 1000  # random actions, no updates, until the buffer holds this many
+EVAL_EVERY, EVAL_EPISODES = 2000, 10  # the shipped run's schedule
+
+
+# %% [markdown]
+# ## 1. From [−1, 1] to the environment's bounds
+#
+# Your policy's actions are $a = \tanh(u) \in (-1, 1)^d$. The environment wants actions in its
+# box $[\text{low}, \text{high}]$ (Pendulum: $[-2, 2]$; other environments have bounds that are
+# not symmetric). Map them with the affine map that sends −1 to `low` and 1 to `high`:
+#
+# $$x = \text{low} + \tfrac12\,(a + 1)\,(\text{high} - \text{low}).$$
+#
+# Inputs: `action` `(..., d)`, `low` and `high` `(d,)`, numpy arrays. Return `(..., d)`.
+
+
+# %% minisac={"exercise": "to_env_bounds", "points": 1}
+def to_env_bounds(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Affine map of ``action`` in [−1, 1]^d onto [low, high] (−1 → low, 1 → high)."""
+    ### BEGIN SOLUTION
+    return low + 0.5 * (action + 1.0) * (high - low)  # (..., d)
+    ### END SOLUTION
+
+
+# %% minisac={"check": "to_env_bounds"}
+check.check_to_env_bounds(to_env_bounds)
+
+
+# %% [markdown]
+# ## 2. The actor: a Gaussian whose mean *and* spread depend on the state
+#
+# $\pi(\cdot\mid s) = \tanh\big(\mathcal N(\mu(s), \sigma(s)^2)\big)$. Build an MLP trunk
+# `obs_dim → hidden[0] → … → hidden[-1]` with a ReLU after every layer, and two linear heads on
+# it: one for $\mu(s)$ and one for $\log\sigma(s)$, each of size `act_dim`. Both depend on the
+# state (unlike PPO's state-independent log σ parameter): SAC's entropy bonus wants the policy to
+# be broad where it is unsure and narrow where it knows.
+#
+# **Clamp** $\log\sigma$ to `[LOG_STD_MIN, LOG_STD_MAX]` (`torch.clamp`). Why: $\log\pi \approx
+# -\log\sigma$, so a $\sigma$ that collapses towards 0 makes $\log\pi$ (and the actor and
+# temperature losses) explode; a huge $\sigma$ puts almost all mass where tanh saturates, so every
+# action is ±1 and the gradient through tanh vanishes; and $\exp$ of an unbounded head output
+# overflows to inf. (A smooth squash into the same range also passes.)
+#
+# `mean_and_log_std(obs)` returns both, each `(B, act_dim)`; `forward(obs)` returns the policy
+# `TanhNormal(mean, log_std.exp())` from `minisac.distributions` (you wrote its pieces in exercise
+# 01): it has `.rsample_with_log_prob()` and `.mode` = $\tanh(\mu)$.
+
+
+# %% minisac={"exercise": "gaussian_actor", "points": 3}
+class GaussianActor(nn.Module):
+    """π(·|s) = tanh(N(μ(s), σ(s)²)) with μ and log σ from one MLP trunk, log σ clamped."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (256, 256)) -> None:
+        super().__init__()
+        ### BEGIN SOLUTION
+        layers, width = [], obs_dim
+        for size in hidden:
+            layers += [nn.Linear(width, size), nn.ReLU()]
+            width = size
+        self.trunk = nn.Sequential(*layers)
+        self.mean_head = nn.Linear(width, act_dim)
+        self.log_std_head = nn.Linear(width, act_dim)
+        ### END SOLUTION
+
+    def mean_and_log_std(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(μ(s), log σ(s)), each of shape (B, act_dim); log σ in [LOG_STD_MIN, LOG_STD_MAX]."""
+        ### BEGIN SOLUTION
+        features = self.trunk(obs)  # (B, hidden[-1])
+        log_std = self.log_std_head(features).clamp(LOG_STD_MIN, LOG_STD_MAX)  # (B, d)
+        return self.mean_head(features), log_std
+        ### END SOLUTION
+
+    def forward(self, obs: torch.Tensor) -> TanhNormal:
+        """The policy at ``obs`` (B, obs_dim)."""
+        ### BEGIN SOLUTION
+        mean, log_std = self.mean_and_log_std(obs)
+        return TanhNormal(mean, log_std.exp())
+        ### END SOLUTION
+
+
+# %% minisac={"check": "gaussian_actor"}
+check.check_gaussian_actor(GaussianActor)
+
+
+# %% [markdown]
+# ## 3. Two critics
+#
+# Clipped double-Q needs two **independent** soft Q-functions $Q_1, Q_2$: two MLPs on
+# `concat(obs, act)`, each `obs_dim + act_dim → hidden[0] → … → hidden[-1] → 1` with ReLUs
+# between, with their own weights (built separately, so they start different). `forward(obs,
+# act)` returns both, stacked: shape `(2, B)`.
+
+
+# %% minisac={"exercise": "twin_q", "points": 2}
+class TwinQ(nn.Module):
+    """Two independent critics Q_1, Q_2 on concat(obs, act); forward returns (2, B)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (256, 256)) -> None:
+        super().__init__()
+        ### BEGIN SOLUTION
+        critics = []
+        for _ in range(2):  # two separate MLPs: their own weights, their own random start
+            layers, width = [], obs_dim + act_dim
+            for size in hidden:
+                layers += [nn.Linear(width, size), nn.ReLU()]
+                width = size
+            critics.append(nn.Sequential(*layers, nn.Linear(width, 1)))
+        self.q1, self.q2 = critics
+        ### END SOLUTION
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """Q-values (2, B) for obs (B, obs_dim) and act (B, act_dim)."""
+        ### BEGIN SOLUTION
+        x = torch.cat([obs, act], dim=-1)  # (B, obs_dim + act_dim)
+        return torch.stack([self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)])  # (2, B)
+        ### END SOLUTION
+
+
+# %% minisac={"check": "twin_q"}
+check.check_twin_q(TwinQ)
+
+
+# %% [markdown]
+# ## 4. The critic loss, written out
+#
+# The replay `batch` is a dict of tensors: `obs` `(B, D)`, `action` `(B, d)`, `reward`,
+# `terminated`, `truncated` `(B,)` (0/1 floats) and `next_obs` `(B, D)`. With
+# $a' \sim \pi(\cdot\mid s')$ drawn **once**, as `actor(next_obs).rsample_with_log_prob()`, and
+# **without gradients** (the target is a constant the critic regresses onto):
+#
+# $$y = r + \gamma\,(1 - \text{terminated})\,\big[\min_i \bar Q_i(s', a') - \alpha \log\pi(a'\mid
+# s')\big], \qquad L_Q = \tfrac12 \sum_{i=1}^{2} \operatorname{mean}_B\,\big(Q_i(s, a) - y\big)^2.$$
+#
+# $\bar Q$ is `critic_target`, $Q$ is `critic`. Only `terminated` stops bootstrapping: a
+# transition cut by Pendulum's 200-step time limit (`truncated`) still has a future.
+# `alpha` is a float.
+
+
+# %% minisac={"exercise": "critic_loss", "points": 3}
+def critic_loss(critic, critic_target, actor, batch, alpha: float, gamma: float) -> torch.Tensor:
+    """½ Σ_i mean_B (Q_i(s, a) − y)², y = r + γ(1 − terminated)[min_i Q̄_i(s', a') − α log π]."""
+    ### BEGIN SOLUTION
+    with torch.no_grad():
+        next_action, next_log_prob = actor(batch["next_obs"]).rsample_with_log_prob()  # (B, d)
+        next_q = critic_target(batch["next_obs"], next_action).min(dim=0).values  # (B,)
+        next_value = next_q - alpha * next_log_prob  # (B,)  V(s')
+        target = batch["reward"] + gamma * (1.0 - batch["terminated"]) * next_value  # (B,)
+    q = critic(batch["obs"], batch["action"])  # (2, B)
+    return 0.5 * (q - target).pow(2).mean(dim=1).sum()
+    ### END SOLUTION
+
+
+# %% minisac={"check": "critic_loss"}
+check.check_critic_loss(critic_loss)
+
+
+# %% [markdown]
+# ## 5. The actor loss
+#
+# Draw $\tilde a \sim \pi(\cdot\mid s)$ **by reparameterisation** (`rsample_with_log_prob`) so that
+# the gradient flows through $\tilde a$ into Q:
+#
+# $$L_\pi = \operatorname{mean}_B\big[\alpha \log\pi(\tilde a\mid s) - \min_i Q_i(s, \tilde a)\big].$$
+#
+# Return `(loss, log_prob)`: the temperature loss reuses $\log\pi(\tilde a\mid s)$ `(B,)`. This
+# loss is only for the actor; the critic's gradients it leaves behind are cleared by the critic
+# optimiser's `zero_grad()` before the next critic step (freezing the critic's parameters here is
+# also fine, and saves work). `alpha` is a float.
+
+
+# %% minisac={"exercise": "actor_loss", "points": 2}
+def actor_loss(actor, critic, obs: torch.Tensor, alpha: float):
+    """(mean_B[α log π(ã|s) − min_i Q_i(s, ã)], log π(ã|s) of shape (B,)), ã reparameterised."""
+    ### BEGIN SOLUTION
+    action, log_prob = actor(obs).rsample_with_log_prob()  # (B, d), (B,)
+    min_q = critic(obs, action).min(dim=0).values  # (B,)
+    return (alpha * log_prob - min_q).mean(), log_prob
+    ### END SOLUTION
+
+
+# %% minisac={"check": "actor_loss"}
+check.check_actor_loss(actor_loss)
+
+
+# %% [markdown]
+# ## 6. The temperature loss
+#
+# $$L_\alpha = -\log\alpha \cdot \operatorname{mean}_B\big[\log\pi(\tilde a\mid s) + \bar{\mathcal
+# H}\big],$$
+#
+# with the bracket **detached**: only `log_alpha` (a scalar tensor that requires a gradient) may
+# receive a gradient. When the entropy $-\log\pi$ is below the target $\bar{\mathcal H}$, the
+# bracket is positive and descent raises α.
+
+
+# %% minisac={"exercise": "temperature_loss", "points": 1}
+def temperature_loss(
+    log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float
+) -> torch.Tensor:
+    """−log α · mean_B[log π + H̄], the bracket detached (a scalar)."""
+    ### BEGIN SOLUTION
+    return -log_alpha * (log_prob.detach() + target_entropy).mean()
+    ### END SOLUTION
+
+
+# %% minisac={"check": "temperature_loss"}
+check.check_temperature_loss(temperature_loss)
+
+
+# %% [markdown]
+# ## 7. The Polyak average
+#
+# $\bar\theta \leftarrow (1-\tau)\,\bar\theta + \tau\,\theta$ for every parameter, **in place**
+# (the target network's optimiser-free parameters are updated, not replaced), without gradients.
+
+
+# %% minisac={"exercise": "polyak_update", "points": 1}
+def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """θ̄ ← (1 − τ) θ̄ + τ θ, in place, parameter by parameter."""
+    ### BEGIN SOLUTION
+    with torch.no_grad():
+        for target_param, param in zip(target.parameters(), source.parameters(), strict=True):
+            target_param.mul_(1.0 - tau).add_(tau * param)
+    ### END SOLUTION
+
+
+# %% minisac={"check": "polyak_update"}
+check.check_polyak_update(polyak_update)
+
+
+# %% [markdown]
+# ## 8. The replay buffer
+#
+# Preallocate float32 arrays for `capacity` transitions. `add(obs, action, reward, next_obs,
+# terminated, truncated)` writes one transition at the next row, and once the buffer is full it
+# overwrites the oldest (a ring). Store **`terminated` and `truncated` apart**, and store each
+# transition's own `next_obs`: at the end of a truncated episode that is the final observation the
+# environment returned, not the next episode's first one (the critic bootstraps from it).
+# `len(buffer)` is the number of transitions held. `sample(batch_size, rng)` draws rows uniformly
+# (with replacement) from the filled ones with the numpy generator `rng`, and returns a dict of
+# float32 torch tensors with the keys of section 4.
+
+
+# %% minisac={"exercise": "replay_buffer", "points": 3}
+class ReplayBuffer:
+    """A ring of ``capacity`` transitions; terminated and truncated apart; own next_obs."""
+
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int) -> None:
+        ### BEGIN SOLUTION
+        self.capacity, self.size, self.next_row = int(capacity), 0, 0
+        self.arrays = {
+            "obs": np.zeros((capacity, obs_dim), np.float32),
+            "action": np.zeros((capacity, act_dim), np.float32),
+            "reward": np.zeros(capacity, np.float32),
+            "next_obs": np.zeros((capacity, obs_dim), np.float32),
+            "terminated": np.zeros(capacity, np.float32),
+            "truncated": np.zeros(capacity, np.float32),
+        }
+        ### END SOLUTION
+
+    def add(self, obs, action, reward, next_obs, terminated: bool, truncated: bool) -> None:
+        """Store one transition (overwriting the oldest once full)."""
+        ### BEGIN SOLUTION
+        row = self.next_row
+        values = (obs, action, reward, next_obs, terminated, truncated)
+        for array, value in zip(self.arrays.values(), values, strict=True):
+            array[row] = value
+        self.next_row = (row + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        ### END SOLUTION
+
+    def __len__(self) -> int:
+        ### BEGIN SOLUTION
+        return self.size
+        ### END SOLUTION
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """``batch_size`` rows drawn uniformly from the filled ones, as float32 tensors."""
+        ### BEGIN SOLUTION
+        rows = rng.integers(0, self.size, size=batch_size)  # (B,)
+        return {key: torch.as_tensor(array[rows]) for key, array in self.arrays.items()}
+        ### END SOLUTION
+
+
+# %% minisac={"check": "replay_buffer"}
+check.check_replay_buffer(ReplayBuffer)
+
+
+# %% [markdown]
+# ## 9. Evaluation and the training loop
+#
+# `agent.act(obs, deterministic)` returns an action in [−1, 1] as a numpy array `(d,)`.
+#
+# **`evaluate(env, agent, episodes)`** runs whole episodes (until `terminated` or `truncated`)
+# with the **deterministic** action $\tanh(\mu(s))$ — a sampled action measures the exploration
+# noise along with the policy — mapped to the bounds with your `to_env_bounds`, and returns the
+# mean of the episodes' summed rewards. Reset the first episode with `env.reset(seed=seed)`, the
+# others with `env.reset()`.
+#
+# **`train(...)`** runs `steps` environment steps on `env`:
+#
+# 1. Reset with `env.reset(seed=seed)`; make `rng = np.random.default_rng(seed)`.
+# 2. Each step: while the buffer holds fewer than `learning_starts` transitions, act uniformly at
+#    random in [−1, 1] (`rng.uniform(-1, 1, size=d)`); after that, sample from the policy
+#    (`deterministic=False`). Step the env with the action mapped to its bounds; store the
+#    **[−1, 1]** action (the one log π is about) with the env's `next_obs`, `terminated` and
+#    `truncated` **as returned**. After `terminated or truncated`, reset.
+# 3. Once the buffer holds `learning_starts` transitions (and not before: the first batches would
+#    be a handful of transitions sampled over and over), do **one** `agent.update(buffer.sample(
+#    batch_size, rng))` after every step.
+# 4. Every `eval_every` steps, `evaluate(eval_env, agent, eval_episodes, seed)` on the separate
+#    `eval_env` (so that the training episode is not disturbed), append `(step, mean_return)` and
+#    call `on_eval(step, mean_return)` if given.
+#
+# Return the list of `(step, mean_return)`.
+
+
+# %% minisac={"exercise": "evaluate", "points": 1}
+def evaluate(env, agent, episodes: int, seed: int = 0) -> float:
+    """Mean summed reward of ``episodes`` deterministic episodes (action tanh(μ(s)))."""
+    ### BEGIN SOLUTION
+    low, high = env.action_space.low, env.action_space.high
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed) if episode == 0 else env.reset()
+        total, done = 0.0, False
+        while not done:
+            action = agent.act(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(to_env_bounds(action, low, high))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+    ### END SOLUTION
+
+
+# %% minisac={"check": "evaluate"}
+check.check_evaluate(evaluate)
+
+
+# %% minisac={"exercise": "train", "points": 3}
+def train(
+    env,
+    eval_env,
+    agent,
+    buffer,
+    steps: int,
+    learning_starts: int,
+    batch_size: int,
+    eval_every: int,
+    eval_episodes: int,
+    seed: int = 0,
+    on_eval=None,
+) -> list[tuple[int, float]]:
+    """Warm-up, then act → store → one update per step; deterministic evaluation every so often."""
+    ### BEGIN SOLUTION
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    act_dim = env.action_space.shape[0]
+    obs, _ = env.reset(seed=seed)
+    evaluations = []
+    for step in range(1, steps + 1):
+        warming_up = len(buffer) < learning_starts
+        if warming_up:
+            action = rng.uniform(-1.0, 1.0, size=act_dim)
+        else:
+            action = agent.act(obs, deterministic=False)
+        next_obs, reward, terminated, truncated, _ = env.step(to_env_bounds(action, low, high))
+        buffer.add(obs, action, reward, next_obs, terminated, truncated)
+        obs = env.reset()[0] if terminated or truncated else next_obs
+        if len(buffer) >= learning_starts:
+            agent.update(buffer.sample(batch_size, rng))
+        if step % eval_every == 0:
+            mean_return = evaluate(eval_env, agent, eval_episodes, seed)
+            evaluations.append((step, mean_return))
+            if on_eval is not None:
+                on_eval(step, mean_return)
+    return evaluations
+    ### END SOLUTION
+
+
+# %% minisac={"check": "train"}
+check.check_train(train)
+
+
+# %% [markdown]
+# ## 10. The agent
+#
+# `Agent(obs_dim, act_dim, hidden, lr, gamma, tau)` holds your `actor` (a `GaussianActor`), your
+# `critic` (a `TwinQ`), `critic_target` (a `copy.deepcopy` of the critic: its own parameters,
+# starting equal), `log_alpha` (a float32 scalar tensor, log 1 = 0, that requires a gradient),
+# `target_entropy` = −`act_dim`, and three Adam optimisers `actor_optimizer`, `critic_optimizer`,
+# `alpha_optimizer` with learning rate `lr`. Keep these attribute names: the check uses them.
+#
+# `act(obs, deterministic)` turns a numpy observation `(D,)` into a numpy action `(d,)` in
+# [−1, 1], without gradients: $\tanh(\mu(s))$ if deterministic, else a sample.
+#
+# `update(batch)` does, in this order (so that your random draws match the check's):
+# α = exp(log α) as a float; the critic step with your `critic_loss`; the actor step with your
+# `actor_loss`; the temperature step with your `temperature_loss` and the actor step's
+# log π; your `polyak_update` of the target with `tau`. Each step is `zero_grad()`, `backward()`,
+# `step()`. Return the three losses as floats in a dict `{"q_loss", "actor_loss", "alpha_loss"}`.
+
+
+# %% minisac={"exercise": "agent", "points": 3}
+class Agent:
+    """Your SAC agent: networks, temperature and optimisers, ``act`` and one ``update``."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: tuple[int, ...] = (256, 256),
+        lr: float = 3e-4,
+        gamma: float = 0.99,
+        tau: float = 0.005,
+    ) -> None:
+        ### BEGIN SOLUTION
+        self.gamma, self.tau, self.target_entropy = gamma, tau, -float(act_dim)
+        self.actor = GaussianActor(obs_dim, act_dim, hidden)
+        self.critic = TwinQ(obs_dim, act_dim, hidden)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.log_alpha = torch.zeros((), requires_grad=True)  # α = 1 at the start
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=lr)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=lr)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=lr)
+        ### END SOLUTION
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Action (d,) in [−1, 1] for the numpy observation (D,): tanh(μ) or a sample."""
+        ### BEGIN SOLUTION
+        with torch.no_grad():
+            policy = self.actor(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))
+            action = policy.mode if deterministic else policy.sample()  # (1, d)
+        return action[0].numpy()
+        ### END SOLUTION
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """Critic → actor → temperature → Polyak; returns the three losses."""
+
+        ### BEGIN SOLUTION
+        def step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+
+        alpha = self.log_alpha.exp().item()  # a constant for the critic and the actor
+        q_loss = critic_loss(self.critic, self.critic_target, self.actor, batch, alpha, self.gamma)
+        step(self.critic_optimizer, q_loss)
+        pi_loss, log_prob = actor_loss(self.actor, self.critic, batch["obs"], alpha)
+        step(self.actor_optimizer, pi_loss)
+        alpha_loss = temperature_loss(self.log_alpha, log_prob, self.target_entropy)
+        step(self.alpha_optimizer, alpha_loss)
+        polyak_update(self.critic_target, self.critic, self.tau)
+        return {
+            "q_loss": q_loss.item(),
+            "actor_loss": pi_loss.item(),
+            "alpha_loss": alpha_loss.item(),
+        }
+        ### END SOLUTION
+
+
+# %% minisac={"check": "agent"}
+check.check_agent(Agent)
+
+
+# %% [markdown]
+# ## What you built
+#
+# Every line of a working SAC except the environment: the bounds map, the squashed-Gaussian actor
+# with its clamped log σ, clipped double-Q critics, the three losses, Polyak averaging, a replay
+# buffer that keeps time limits apart from terminal states, deterministic evaluation and the
+# training loop. `minisac.sac` and `minisac.train` are the same algorithm with checkpoints,
+# resumption, HER and batched critics around it. Next: switch one ingredient off (α = 0, τ = 1,
+# one critic) in your own agent and compare with notebook 06's sweeps.
