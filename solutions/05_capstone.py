@@ -340,7 +340,8 @@ check.check_replay_buffer(ReplayBuffer)
 #
 # **`train(...)`** runs `steps` environment steps on `env`:
 #
-# 1. Reset with `env.reset(seed=seed)`; make `rng = np.random.default_rng(seed)`.
+# 1. Reset with `env.reset(seed=seed)`; make a numpy generator `rng` with
+#    `np.random.default_rng` from `seed`.
 # 2. Each step: while the buffer holds fewer than `learning_starts` transitions, act uniformly at
 #    random in [−1, 1] (`rng.uniform(-1, 1, size=d)`); after that, sample from the policy
 #    (`deterministic=False`). Step the env with the action mapped to its bounds; store the
@@ -351,7 +352,7 @@ check.check_replay_buffer(ReplayBuffer)
 #    batch_size, rng))` after every step.
 # 4. Every `eval_every` steps, `evaluate(eval_env, agent, eval_episodes, seed)` on the separate
 #    `eval_env` (so that the training episode is not disturbed), append `(step, mean_return)` and
-#    call `on_eval(step, mean_return)` if given.
+#    call `on_eval` with both if it is given.
 #
 # Return the list of `(step, mean_return)`.
 
