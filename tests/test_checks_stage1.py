@@ -10,6 +10,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 from notebook_checks import assert_solution_passes_and_stub_fails
+from scipy.stats import norm
 
 from minisac import distributions as D
 from minisac.check import CheckFailed, NotImplementedYet
@@ -349,7 +350,7 @@ def _closed_form_gaussian(loc, log_std, n):
             "averaged over the batch instead of over the samples",
         ),
         (_per_dim_log_prob, "not summed over the action dimension"),
-        (_few_samples, "only a few samples"),
+        (_few_samples, "n_samples is ignored"),
         (_detached, "no gradient to loc and log_std"),
     ],
 )
@@ -384,3 +385,58 @@ def test_stage1_solution_passes_and_stub_fails():
         "entropy_estimate",
     }
     assert_solution_passes_and_stub_fails(ROOT / "solutions" / NOTEBOOK, expected_ids)
+
+
+# ----------------------------------------------------------------------------------------------
+# The entropy check cannot be passed by luck: the calculation
+# ----------------------------------------------------------------------------------------------
+def _kurtosis(x: torch.Tensor) -> float:
+    z = (x - x.mean()) / x.std()
+    return float((z**4).mean())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_an_estimator_with_the_wrong_number_of_samples_passes_with_probability_below_1e_6(seed):
+    """The spread test: SPREAD_ROWS estimates, each an average of k samples, spread by
+    s_k = s_1/√k. The sample standard deviation of m values is close to normal with relative
+    standard error √((κ_k − 1) / (4m)), κ_k = 3 + (κ_1 − 3)/k the kurtosis of a k-average. An
+    estimator with k ≤ n/2 or k ≥ 2n samples (n = SPREAD_SAMPLES) has ratio s_k/s_n ≥ √2 or
+    ≤ 1/√2, outside SPREAD_BAND by many standard errors; the right one is inside by as many."""
+    loc, log_std = checks._entropy_inputs(seed)
+    d = loc.shape[-1]
+    row = checks._per_sample_entropy_terms(
+        loc.reshape(-1, d)[0], log_std.reshape(-1, d)[0], 200_000, seed
+    )["value"]
+    kappa_1 = _kurtosis(row)
+    n, m = checks.SPREAD_SAMPLES, checks.SPREAD_ROWS
+    low, high = checks.SPREAD_BAND
+
+    def relative_se(k):
+        return math.sqrt((3 + (kappa_1 - 3) / k - 1) / (4 * m))
+
+    def z_outside(k):  # standard errors between the ratio's band edge and its true value
+        ratio = math.sqrt(n / k)
+        edge = high if ratio > 1 else low
+        return abs(edge - ratio) / (ratio * relative_se(k))
+
+    assert norm.sf(z_outside(n // 2)) < 1e-6  # k = n/2: ratio √2, passes with p < 1e-6
+    assert norm.sf(z_outside(2 * n)) < 1e-6  # k = 2n: ratio 1/√2
+    assert 2 * norm.sf(min(high - 1, 1 - low) / relative_se(n)) < 1e-6  # the right one fails
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_non_reparameterised_gradient_passes_with_probability_below_1e_6(seed):
+    """The gradient test accepts |ĝ − g| ≤ tol in every entry (tol = ENTROPY_Z standard errors
+    of the right estimator). With .sample(), ĝ_loc is an average of n values −ε/σ: normal with
+    mean 0 and standard error 1/(σ√n); it passes only if every entry lands within tol of the
+    exact g, so P(pass) ≤ min_j P(|N(0, se_j²) − g_j| ≤ tol) ≤ min_j Φ((tol − |g_j|)/se_j).
+    With the correction under no_grad, ĝ_loc is exactly 0 and passes only if max_j |g_j| ≤ tol."""
+    loc, log_std = checks._entropy_inputs(seed)
+    _, exact_grads = checks._value_and_grads(
+        checks.tanh_normal_entropy, {"loc": loc, "log_std": log_std}
+    )
+    tol = checks.entropy_tolerances(loc, log_std, seed)["loc"]
+    g = exact_grads["loc"].abs()
+    se = 1.0 / (log_std.exp() * math.sqrt(checks.ENTROPY_SAMPLES))
+    assert float(norm.cdf(((tol - g) / se).min())) < 1e-6  # .sample()
+    assert float(g.max()) > tol  # no_grad correction: fails with certainty

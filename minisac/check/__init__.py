@@ -226,9 +226,17 @@ def compare_value_and_grad(
     for (name, _), grad in zip(wrt.items(), grads, strict=True):
         reference = to_numpy(expected_grads[name])
         if (grad is None or not to_numpy(grad).any()) and reference.any():
-            raise CheckFailed(
-                f"{exercise}: no gradient reaches {name}{where}.\n" + _NO_GRADIENT.format(name=name)
+            zero_mistakes = [
+                description
+                for description, wrong in (grad_mistakes or {}).get(name, {}).items()
+                if not to_numpy(wrong).any()
+            ]
+            cause = (
+                f"Likely mistake: {zero_mistakes[0]}."
+                if zero_mistakes
+                else _NO_GRADIENT.format(name=name)
             )
+            raise CheckFailed(f"{exercise}: no gradient reaches {name}{where}.\n{cause}")
         compare(
             f"{exercise} (gradient with respect to {name})",
             np.zeros_like(reference) if grad is None else grad,

@@ -810,7 +810,7 @@ _HERMITE_NODES, _HERMITE_WEIGHTS = np.polynomial.hermite_e.hermegauss(120)
 # wrong estimators, the probability of passing anyway: at most 1e-6 on every seed it tries.
 ENTROPY_SAMPLES = 20_000
 ENTROPY_Z = 6.0
-SPREAD_SAMPLES, SPREAD_ROWS, SPREAD_BAND = 4, 10_000, (0.85, 1.15)
+SPREAD_SAMPLES, SPREAD_ROWS, SPREAD_BAND = 4, 2_000, (0.85, 1.15)
 
 
 def tanh_normal_entropy(loc: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -901,7 +901,8 @@ def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
     Checked: the value against the exact entropy (:func:`tanh_normal_entropy`) and the gradient
     with respect to ``loc`` and ``log_std`` against the exact entropy's gradient, each within
     ENTROPY_Z standard errors; then that an estimate from n_samples = 4 spreads like an average
-    of 4 samples (neither ignored nor replaced by another number).
+    of 4 samples (so n_samples is neither ignored nor replaced by another number). A value that
+    is off for no known reason is first put to that spread test, to name an ignored n_samples.
     """
     name = "entropy_estimate"
     loc, log_std = _entropy_inputs(seed)
@@ -923,28 +924,33 @@ def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
             "Likely mistake: you summed −log π over the samples instead of averaging."
         )
     gaussian_entropy = D.gaussian_entropy(log_std.exp())
-    compare(
-        name,
-        got,
-        exact,
-        inputs=inputs,
-        atol=tol["value"],
-        rtol=0.0,
-        mistakes={
-            "the sign is flipped: the entropy is H = −E[log π(a)]": -exact,
-            "this is the entropy of the pre-tanh Gaussian (closed form, or log π without the "
-            "tanh correction); squashing lowers it: H(a) = H(u) + E[Σ_j log(1 − tanh(u_j)²)]": (
-                gaussian_entropy
+    try:
+        compare(
+            name,
+            got,
+            exact,
+            inputs=inputs,
+            atol=tol["value"],
+            rtol=0.0,
+            mistakes={
+                "the sign is flipped: the entropy is H = −E[log π(a)]": -exact,
+                "this is the entropy of the pre-tanh Gaussian (closed form, or log π without the "
+                "tanh correction); squashing lowers it: H(a) = H(u) + E[Σ_j log(1 − tanh(u_j)²)]": (
+                    gaussian_entropy
+                ),
+                "the tanh correction has the wrong sign: the squashed entropy can only be LOWER "
+                "than the Gaussian's": 2 * gaussian_entropy - exact,
+            },
+            hint=(
+                "draw u = loc + σ·ε with ε of shape (n_samples, *loc.shape), compute log π of "
+                "a = tanh(u) from u, and return −log π averaged over dimension 0. An estimate "
+                "from only a few samples would also miss by this much."
             ),
-            "the tanh correction has the wrong sign: the squashed entropy can only be LOWER "
-            "than the Gaussian's": 2 * gaussian_entropy - exact,
-        },
-        hint=(
-            "draw u = loc + σ·ε with ε of shape (n_samples, *loc.shape), compute log π of "
-            "a = tanh(u) from u, and return −log π averaged over dimension 0. An estimate "
-            "from only a few samples would also miss by this much."
-        ),
-    )
+        )
+    except CheckFailed as err:
+        if "Likely mistake" not in str(err):  # no known formula mistake: the sample count?
+            _check_entropy_spread(name, fn, loc, log_std, seed)
+        raise
     _compare_entropy_gradients(name, got, leaves, exact_grads, tol, inputs)
     _check_entropy_spread(name, fn, loc, log_std, seed)
     passed(
@@ -997,8 +1003,8 @@ def _check_entropy_spread(name: str, fn: Callable, loc, log_std, seed: int) -> N
         raise CheckFailed(f"{name}: expected shape ({rows},) for loc of shape ({rows}, {d}).")
     spread = float(to_numpy(got).std())
     ratio = spread / expected_spread
-    if SPREAD_BAND[0] <= ratio <= SPREAD_BAND[1]:
-        return
+    if SPREAD_BAND[0] <= ratio <= SPREAD_BAND[1] or spread < 1e-12:
+        return  # a deterministic answer (a closed form) is judged by its value next
     implied = (float(one_sample["value"].std()) / max(spread, 1e-300)) ** 2
     raise CheckFailed(
         f"{name}: with n_samples={n}, {rows} estimates of one entropy (loc = "

@@ -143,7 +143,7 @@ def check_soft_bellman_backup(fn: Callable, seed: int = 0) -> None:
     mdp = random_mdp(n_states, n_actions, gamma=0.9, seed=int(rng.integers(1 << 30)))
     Q = rng.normal(size=(n_states, n_actions))
     pi = _random_policy(rng, n_states, n_actions)
-    alpha = float(rng.choice([0.2, 0.5, 1.0]))
+    alpha = float(rng.choice([0.2, 0.5, 2.0]))  # never 1: "α missing" would be right
     expected = tabular.soft_bellman_operator(mdp, Q, pi, alpha)
     mistakes = _backup_mistakes(mdp.P, mdp.R, mdp.gamma, Q, pi, alpha)
     args = {"P": mdp.P.copy(), "R": mdp.R.copy(), "gamma": mdp.gamma, "Q": Q.copy()}
