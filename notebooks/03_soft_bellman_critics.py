@@ -29,6 +29,7 @@
 # 5. the **temperature** loss drives the policy's entropy to its target;
 # 6. **critic and actor together**, interleaved as in SAC, reach the soft-optimal policy of
 #    `soft_policy_iteration`.
+# 7. the original SAC's **value network** $V_\psi$: its loss $J_V$ learns the oracle's soft value.
 #
 # All the learning rules come from `minisac.losses` and all networks from `minisac.nets`; the
 # exercise sheet `exercises/03_soft_bellman_critics_exercises.ipynb` has you write the five losses
@@ -51,7 +52,7 @@ from minisac.losses import (
     temperature_loss,
 )
 from minisac.nets import DiscreteTwinQ, frozen, mlp, target_copy
-from minisac.quiz import Question, Quiz
+from minisac.quiz import Question, Quiz, bank_quiz
 
 torch.set_num_threads(1)
 np.set_printoptions(precision=3, suppress=True)
@@ -808,7 +809,61 @@ plt.show()
 # through many rounds of bootstrapping.
 
 # %% [markdown]
-# ## 7. Quiz
+# ## 7. The original SAC's value network $V_\psi$
+#
+# The first version of SAC (Haarnoja et al., 2018, "Soft Actor-Critic: Off-Policy Maximum Entropy
+# Deep Reinforcement Learning with a Stochastic Actor", ICML) had a third kind of network, a
+# state-value network $V_\psi$, trained on
+#
+# $$J_V(\psi) = \mathbb{E}_{s\sim\mathcal D}\Big[\tfrac12\Big(V_\psi(s) - \mathbb{E}_{a\sim\pi}\big[Q(s,a) - \alpha\log\pi(a\mid s)\big]\Big)^2\Big],$$
+#
+# with states from the replay buffer and the action sampled **fresh from the current policy**.
+# Its slow copy $V_{\bar\psi}$ supplied the critic's target $r + \gamma V_{\bar\psi}(s')$. The
+# later version, the one minisac implements, dropped $V_\psi$: the target's
+# $\min_i \bar Q_i(s', a') - \alpha\log\pi(a'\mid s')$ with $a' \sim \pi(\cdot\mid s')$ is a
+# one-sample estimate of the same soft value. The minimiser of $J_V$ is the per-state mean of its
+# target, which is the soft value of equation (2), `tabular.soft_value`. We check that: a table
+# $V_\psi$ (one parameter per state) trained by Adam on $J_V$ with sampled actions and the exact
+# $Q^\pi$ as its critic, against the oracle (2000 Adam steps on batches of 256 states).
+
+# %%
+V_exact = tabular.soft_value(Q_exact, pi_fixed, ALPHA)  # (S,)
+# The soft value feeds the critic's target: R + gamma P V gives back Q exactly.
+assert np.allclose(mdp.R + GAMMA * mdp.P @ V_exact, Q_exact)
+
+torch.manual_seed(0)
+v_rng = np.random.default_rng(11)
+V_psi = torch.zeros(N_STATES, requires_grad=True)  # a table: V_psi(s) = V_psi[s]
+v_optimizer = torch.optim.Adam([V_psi], lr=0.05)
+# The one-sample targets are noisy (alpha log pi reaches -4.4 here): halve the step size every
+# 250 steps so that the table settles on the mean instead of jittering around it.
+v_schedule = torch.optim.lr_scheduler.StepLR(v_optimizer, step_size=250, gamma=0.5)
+Q_torch = torch.tensor(Q_exact, dtype=torch.float32)
+log_pi_table = torch.tensor(np.log(pi_fixed), dtype=torch.float32)
+for _ in range(2000):
+    state = torch.as_tensor(v_rng.integers(N_STATES, size=256))
+    action = torch.as_tensor(
+        np.minimum((v_rng.random((256, 1)) > pi_fixed[state].cumsum(1)).sum(1), N_ACTIONS - 1)
+    )
+    target = Q_torch[state, action] - ALPHA * log_pi_table[state, action]  # one-sample target
+    loss = 0.5 * ((V_psi[state] - target) ** 2).mean()  # J_V
+    v_optimizer.zero_grad()
+    loss.backward()
+    v_optimizer.step()
+    v_schedule.step()
+
+V_learned = V_psi.detach().double().numpy()
+print("exact soft V^pi:", tidy(V_exact, 2))
+v_error = np.abs(V_learned - V_exact).max()
+assert v_error < 0.03
+print("V_psi after 2000 steps on J_V matches it to within 0.03 in every state")
+# Without the entropy term the same regression learns the hard value instead: off by alpha H.
+gap = V_exact - (pi_fixed * Q_exact).sum(1)
+assert np.allclose(gap, ALPHA * tabular.policy_entropy(pi_fixed))
+print(f"leaving out -alpha log pi would miss alpha H(pi(.|s)), up to {gap.max():.3f} here")
+
+# %% [markdown]
+# ## 8. Quiz
 
 # %%
 quiz = Quiz(
@@ -916,7 +971,8 @@ quiz = Quiz(
                 "No: a belongs to s; at s' the policy chooses afresh.",
             ],
         ),
-    ],
+    ]
+    + bank_quiz(ids=["vn-loss", "vn-why-dropped", "tq-bias-sign", "tn-ema"]).questions,
     title="Notebook 03: soft Bellman critics",
 )
 quiz.show()

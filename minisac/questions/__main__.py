@@ -12,7 +12,12 @@ writes three files into DIR:
   ``student, notebook, exercise, points, comment`` (``notebook`` is ``explanatory``,
   ``exercise`` the question id) and ``max_points`` beside them. Copy a block of rows per
   student, fill in ``student`` and ``points`` (and a ``comment``, shown to the student), and
-  pass it to ``python -m minisac.grade report --overrides FILE``, as for any manual grade.
+  pass it to ``python -m minisac.grade report --overrides FILE``.
+
+Limitation, as of this writing: the grader's ``apply_overrides`` (minisac/grade/report.py) only
+overrides exercises that it graded automatically, and warns "no such exercise" for any other
+row, so it skips these rows until it learns to add a manual-only exercise from a row with
+``max_points``. Until then the filled-in CSV is the record of these grades.
 """
 
 from __future__ import annotations
