@@ -34,9 +34,15 @@
 # **Bands.** Every curve is the mean over the seeds of its setting. The shaded band is ± one
 # standard error of that mean (sample standard deviation / $\sqrt n$) when the setting has at
 # least 3 finished seeds, and the min–max range over seeds when it has fewer; the legend gives
-# $n$. This is the rule of `minisac.plots.plot_bands`, which draws the return curves; the
-# notebook's own `band_plot` applies it to the other curves. Three seeds is few: read a band as
-# "how much the seeds disagree", not as a confidence interval.
+# $n$. `minisac.plots.plot_bands` draws the return curves, `plot_band` the other curves and
+# `seed_band` the error bars, all with this one rule. Three seeds is few: read a band as "how
+# much the seeds disagree", not as a confidence interval.
+#
+# **Numbers in the text.** Where a paragraph quotes a number, a code cell computes it from the
+# shipped runs (or from a rollout of their saved agents) and writes the paragraph, with an
+# `assert` on each claim, so the text cannot drift from the data. A number computed live is
+# printed only at a precision that the spread between machines cannot change
+# (`minisac.portable.stable`).
 
 # %%
 import math
@@ -45,12 +51,23 @@ import tomllib
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from IPython.display import Markdown, display
 
-from minisac.analysis import critic_vs_monte_carlo, policy_rollouts
-from minisac.plots import plot_bands
+from minisac.analysis import (
+    critic_vs_monte_carlo,
+    eval_rows,
+    finished_runs,
+    mean_se,
+    policy_rollouts,
+    select_runs,
+    stack_runs,
+    std_error,
+)
+from minisac.plots import plot_band, plot_bands, seed_band
+from minisac.portable import significant, stable
 from minisac.quiz import Question, Quiz
-from minisac.sweep import load_sweep
-from minisac.train import find_results_dir, load_agent, read_csv, snapshot_steps
+from minisac.runio import find_results_dir, read_csv, snapshot_steps
+from minisac.train import load_agent
 
 torch.set_num_threads(1)
 plt.rcParams["figure.dpi"] = 80
@@ -58,132 +75,34 @@ ENV_ID = "Pendulum-v1"
 ENV_NOTE = "Pendulum-v1"  # every figure of this notebook is from this environment
 
 SWEEPS = find_results_dir() / "sweeps"  # results/ beside notebooks/
-
-# The runs this notebook reads: those that had finished when tools/make_nb06.py wrote it
-# (and how many lines each sweep's COMMAND.txt had then).
+# The runs this notebook reads: every run of the four sweeps whose eval.csv reached the sweep's
+# steps (minisac.analysis.finished_runs). As shipped, that is every run the sweeps planned.
 FINISHED = {
-    "pendulum_alpha": [
-        "alpha=0.05__seed=0",
-        "alpha=0.05__seed=1",
-        "alpha=0.05__seed=2",
-        "alpha=0.0__seed=0",
-        "alpha=0.0__seed=1",
-        "alpha=0.0__seed=2",
-        "alpha=0.2__seed=0",
-        "alpha=0.2__seed=1",
-        "alpha=0.2__seed=2",
-        "alpha=1.0__seed=0",
-        "alpha=1.0__seed=1",
-        "alpha=1.0__seed=2",
-        "alpha=auto__seed=0",
-        "alpha=auto__seed=1",
-        "alpha=auto__seed=2",
-    ],
-    "pendulum_critics": ["n_critics=1__seed=0", "n_critics=1__seed=1", "n_critics=1__seed=2"],
-    "pendulum_tau": [
-        "tau=0.0005__seed=0",
-        "tau=0.0005__seed=1",
-        "tau=0.0005__seed=2",
-        "tau=1.0__seed=0",
-        "tau=1.0__seed=1",
-        "tau=1.0__seed=2",
-    ],
-    "pendulum_target_entropy": [
-        "target_entropy=-3.0__seed=0",
-        "target_entropy=-3.0__seed=1",
-        "target_entropy=-3.0__seed=2",
-        "target_entropy=0.0__seed=0",
-        "target_entropy=0.0__seed=1",
-        "target_entropy=0.0__seed=2",
-    ],
+    sweep: finished_runs(SWEEPS / sweep)
+    for sweep in ("pendulum_alpha", "pendulum_critics", "pendulum_tau", "pendulum_target_entropy")
 }
-COMMAND_LINES = {
-    "pendulum_alpha": 1,
-    "pendulum_critics": 1,
-    "pendulum_tau": 1,
-    "pendulum_target_entropy": 1,
-}
-
-
-def parse_name(name):
-    # "alpha=0.05__seed=1" -> {"alpha": 0.05, "seed": 1}: the grid values, as load_sweep reads them.
-    values = {}
-    for part in name.split("__"):
-        key, text = part.split("=", 1)
-        for kind in (int, float):
-            try:
-                values[key] = kind(text)
-                break
-            except ValueError:
-                pass
-        else:
-            values[key] = text
-    return values
 
 
 def runs(sweep, **where):
-    # The pinned runs of `sweep` whose grid values match `where`, e.g. runs("pendulum_alpha", alpha=0.2).
-    return [r for r in FINISHED[sweep] if all(parse_name(r)[k] == v for k, v in where.items())]
+    # The finished runs of `sweep` whose grid values match `where`: runs("pendulum_alpha", alpha=0.2)
+    return select_runs(FINISHED[sweep], **where)
+
+
+def alpha_runs(a):
+    # (sweep folder, run names) of one temperature of the alpha sweep
+    return SWEEPS / "pendulum_alpha", runs("pendulum_alpha", alpha=a)
 
 
 def setting_runs(sweep, key, value, baseline):
-    # (sweep, run names) for one setting of `key`; the baseline value is pendulum_alpha's alpha=auto runs
+    # (sweep folder, run names) for one setting of `key`; its baseline value is the alpha=auto runs
     if value == baseline:
-        return "pendulum_alpha", runs("pendulum_alpha", alpha="auto")
-    return sweep, runs(sweep, **{key: value})
+        return alpha_runs("auto")
+    return SWEEPS / sweep, runs(sweep, **{key: value})
 
 
-def eval_rows(sweep, names, **extra):
-    # One row per run and evaluation, like load_sweep's (and sweep.csv's), for the pinned runs.
-    rows = []
-    for name in names:
-        evals = read_csv(SWEEPS / sweep / name / "eval.csv")
-        for k in range(len(evals["step"])):
-            row = {"run": name, **parse_name(name), **extra, "step": int(evals["step"][k])}
-            row.update({c: float(evals[c][k]) for c in ("mean_return", "std_return")})
-            rows.append(row)
-    if (SWEEPS / sweep / "sweep.csv").exists():  # once the sweep has ended: the same numbers
-        shipped = {(r["run"], r["step"]): r["mean_return"] for r in load_sweep(SWEEPS / sweep)}
-        assert all(math.isclose(shipped[r["run"], r["step"]], r["mean_return"]) for r in rows)
-    return rows
-
-
-def stack(sweep, names, column, file="progress.csv"):
-    # steps (T,) and values (n_seeds, T) of one column of each run's progress.csv (or eval.csv).
-    tables = [read_csv(SWEEPS / sweep / name / file) for name in names]
-    steps = tables[0]["step"]
-    assert all(np.array_equal(t["step"], steps) for t in tables)  # 200-step episodes: aligned
-    return steps.astype(int), np.stack([t[column] for t in tables])
-
-
-def band(values):
-    # Mean over seeds (axis 0) and the band: ±1 s.e. with >= 3 seeds, min-max with fewer.
-    values = np.asarray(values, dtype=float)
-    mean = values.mean(axis=0)
-    if len(values) >= 3:
-        se = values.std(axis=0, ddof=1) / np.sqrt(len(values))
-        return mean, mean - se, mean + se
-    return mean, values.min(axis=0), values.max(axis=0)
-
-
-def band_plot(ax, x, values, label, **style):
-    mean, low, high = band(values)
-    kind = "±1 s.e." if len(values) >= 3 else "min–max"
-    (line,) = ax.plot(x, mean, label=f"{label} (n={len(values)}, {kind})", **style)
-    ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
-    return line
-
-
-def std_error(values):
-    # The standard error of the mean of per-seed numbers (inf for a single seed).
-    values = np.asarray(values, dtype=float)
-    return values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else np.inf
-
-
-def mean_se(values):
-    # "mean ± s.e. (n=3)" of a few per-seed numbers, rounded for stable printouts.
-    values = np.asarray(values, dtype=float)
-    return f"{values.mean():8.1f} ± {std_error(values):5.1f} (n={len(values)})"
+def shown(x, digits=3):
+    # A number read from the shipped files, to `digits` significant figures, with a minus sign.
+    return significant(digits)(x).replace("-", "−")
 
 
 # %%
@@ -195,12 +114,17 @@ for sweep in FINISHED:
         f"seeds {spec['seeds']}"
     )
     print(f"  finished runs read here: {len(FINISHED[sweep])} of {planned}")
-    command_file = SWEEPS / sweep / "COMMAND.txt"
-    if COMMAND_LINES[sweep]:
-        for line in command_file.read_text().splitlines()[: COMMAND_LINES[sweep]]:
-            print("  COMMAND.txt:", line)
-    else:
-        print("  COMMAND.txt: (the sweep had not started)")
+    for line in (SWEEPS / sweep / "COMMAND.txt").read_text().splitlines():
+        print("  COMMAND.txt:", line)
+    # what the introduction says of every run
+    assert (spec["env"], spec["steps"], spec["seeds"]) == (ENV_ID, 8000, [0, 1, 2])
+    assert spec["base"] == {
+        "hidden": [64, 64],
+        "learning_starts": 1000,
+        "eval_every": 1000,
+        "eval_episodes": 5,
+        "snapshot_every": 1000,
+    }
 baseline = runs("pendulum_alpha", alpha="auto")
 print("baseline (automatic alpha, tau = 0.005, two critics, target entropy -1):", baseline)
 
@@ -222,9 +146,7 @@ print("baseline (automatic alpha, tau = 0.005, two critics, target entropy -1):"
 
 # %%
 ALPHAS = [a for a in ["auto", 0.0, 0.05, 0.2, 1.0] if runs("pendulum_alpha", alpha=a)]
-alpha_rows = [
-    r for a in ALPHAS for r in eval_rows("pendulum_alpha", runs("pendulum_alpha", alpha=a))
-]
+alpha_rows = [r for a in ALPHAS for r in eval_rows(*alpha_runs(a))]
 fig, ax = plt.subplots(figsize=(8, 4.5))
 plot_bands(alpha_rows, group="alpha", ax=ax)
 ax.set_title(f"{ENV_NOTE}: evaluation return (5 deterministic episodes) by temperature")
@@ -232,25 +154,18 @@ ax.set_xlabel("environment step")
 plt.show()
 
 # %%
-ALPHAS = [a for a in ["auto", 0.0, 0.05, 0.2, 1.0] if runs("pendulum_alpha", alpha=a)]
-alpha_rows = [
-    r for a in ALPHAS for r in eval_rows("pendulum_alpha", runs("pendulum_alpha", alpha=a))
-]
 LATE = (6000, 7000, 8000)  # "late return": the mean of the last three evaluations of a run
 
 
-def late_return(sweep, names):
+def late_return(sweep_dir, names):
     # per run, the mean evaluation return over the steps in LATE
-    steps, values = stack(sweep, names, "mean_return", file="eval.csv")
+    steps, values = stack_runs(sweep_dir, names, "mean_return", file="eval.csv")
     return values[:, np.isin(steps, LATE)].mean(axis=1)
 
 
-late_by_alpha = {a: late_return("pendulum_alpha", runs("pendulum_alpha", alpha=a)) for a in ALPHAS}
+late_by_alpha = {a: late_return(*alpha_runs(a)) for a in ALPHAS}
 final_by_alpha = {
-    a: stack("pendulum_alpha", runs("pendulum_alpha", alpha=a), "mean_return", file="eval.csv")[1][
-        :, -1
-    ]
-    for a in ALPHAS
+    a: stack_runs(*alpha_runs(a), "mean_return", file="eval.csv")[1][:, -1] for a in ALPHAS
 }
 print("alpha   final return (step 8000)     late return (steps 6000-8000)")
 for a in ALPHAS:
@@ -258,8 +173,25 @@ for a in ALPHAS:
 ranking = sorted(ALPHAS, key=lambda a: -late_by_alpha[a].mean())
 print("ranked by late return:", ranking)
 
-# %% [markdown]
-# Ranked by the late return (the mean of the evaluations at steps 6000–8000), the temperatures come out as `0.0` (−240), `auto` (−249), `0.2` (−272), `0.05` (−275), `1.0` (−296). On this small, dense-reward task **no entropy bonus at all does not hurt** the return — $\alpha = 0$ does at least as well as the automatic temperature within these seeds. Folklore says the bonus is needed to explore; Pendulum's reward is dense and its 1000 random warm-up steps already visit a good part of the state space, so there is little left to discover (section 1.4 measures it). $\alpha = 1$ is the worst. Near the top the reward for holding still is about 0, so the bonus of up to 0.69 per step for randomness is no longer small next to it: the soft objective tolerates a sloppier hold (section 1.2 shows its policy stays close to uniform).
+# %%
+late = {a: late_by_alpha[a].mean() for a in ALPHAS}
+assert late[0.0] >= late["auto"]  # "alpha = 0 does at least as well as the automatic one"
+assert ranking[-1] == 1.0  # "alpha = 1 is the worst"
+display(
+    Markdown(
+        "Ranked by the late return (the mean of the evaluations at steps 6000–8000), the "
+        "temperatures come out as "
+        + ", ".join(f"`{a}` ({shown(late[a])})" for a in ranking)
+        + ". On this small, dense-reward task **no entropy bonus at all does not hurt** the "
+        r"return — $\alpha = 0$ does at least as well as the automatic temperature within these "
+        "seeds. Folklore says the bonus is needed to explore; Pendulum's reward is dense and its "
+        "1000 random warm-up steps already visit a good part of the state space, so there is "
+        r"little left to discover (section 1.4 measures it). $\alpha = 1$ is the worst. Near the "
+        "top the reward for holding still is about 0, so the bonus of up to 0.69 per step for "
+        "randomness is no longer small next to it: the soft objective tolerates a sloppier hold "
+        "(section 1.2 shows that its policy is the most random of the five)."
+    )
+)
 
 # %% [markdown]
 # ### 1.2 The temperature and the entropy during training
@@ -270,16 +202,16 @@ print("ranked by late return:", ranking)
 
 # %%
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.3))
-steps, auto_alpha = stack("pendulum_alpha", runs("pendulum_alpha", alpha="auto"), "alpha")
-band_plot(ax1, steps, auto_alpha, "alpha=auto", color="C0")
+steps, auto_alpha = stack_runs(*alpha_runs("auto"), "alpha")
+plot_band(ax1, steps, auto_alpha, "alpha=auto", color="C0")
 for k, a in enumerate(ALPHAS):
     if a != "auto" and a > 0:
         ax1.axhline(a, color=f"C{k}", ls=":", label=f"alpha={a} (fixed)")
 ax1.set_yscale("log")
 ax1.set_title(f"{ENV_NOTE}: temperature alpha")
 for k, a in enumerate(ALPHAS):
-    steps, entropy = stack("pendulum_alpha", runs("pendulum_alpha", alpha=a), "entropy")
-    band_plot(ax2, steps, entropy, f"alpha={a}", color=f"C{k}")
+    steps, entropy = stack_runs(*alpha_runs(a), "entropy")
+    plot_band(ax2, steps, entropy, f"alpha={a}", color=f"C{k}")
 ax2.axhline(-1, color="grey", ls="--", lw=1, label="target of alpha=auto (−1)")
 ax2.axhline(np.log(2), color="grey", ls=":", lw=1, label="uniform on [−1, 1] (log 2)")
 ax2.set_title(f"{ENV_NOTE}: policy entropy estimate −E[log π] (nats)")
@@ -290,7 +222,7 @@ for ax in (ax1, ax2):
 plt.show()
 
 # %%
-steps, auto_alpha = stack("pendulum_alpha", runs("pendulum_alpha", alpha="auto"), "alpha")
+steps, auto_alpha = stack_runs(*alpha_runs("auto"), "alpha")
 first = np.isfinite(auto_alpha[0]).argmax()  # the first episode with updates
 print(
     f"alpha=auto: {auto_alpha[:, first].mean():.3f} in the first episode with updates (step "
@@ -299,26 +231,46 @@ print(
 )
 final_entropy = {}
 for a in ALPHAS:
-    final_entropy[a] = stack("pendulum_alpha", runs("pendulum_alpha", alpha=a), "entropy")[1][:, -1]
+    final_entropy[a] = stack_runs(*alpha_runs(a), "entropy")[1][:, -1]
     print(
         f"alpha={str(a):>4}: entropy in the last episode {final_entropy[a].mean():6.2f} nats "
         f"(seeds: {np.round(final_entropy[a], 2).tolist()})"
     )
 
-# %% [markdown]
-# The automatic temperature falls from 1 to about 0.23 by the end (mean over seeds), and the entropy of its policy approaches the target of −1 nat (last episode: −0.88). α is still falling at step 8000: in a run this short the temperature has not reached its equilibrium. With $\alpha = 0$ nothing holds the entropy up: it ends at −8.3 nats and the policy is nearly deterministic. That is below the floor of the Gaussian alone ($\log\sigma \ge -5$ gives $\tfrac12\log(2\pi e) - 5 \approx -3.6$): the mean has moved into tanh's saturation, where the squashed density of a narrow Gaussian piles up against $\pm 1$ and $-\log(1 - \tanh^2 u)$ makes $\log\pi$ very large — bang-bang torques, which is what swinging a pendulum up needs. With $\alpha = 1$ the policy stays close to uniform (0.035 nats, the maximum being $\log 2 = 0.69$). The fixed temperatures order the final entropies as their values do: the larger $\alpha$, the more random the policy.
-
 # %%
-fixed = [a for a in (0.0, 0.05, 0.2, 1.0) if a in final_entropy]
-ordered = all(final_entropy[a].mean() <= final_entropy[b].mean() for a, b in zip(fixed, fixed[1:]))
-assert auto_alpha[:, -1].mean() < 0.5 * auto_alpha[:, first].mean()  # alpha=auto falls
-assert abs(final_entropy["auto"].mean() - (-1.0)) < 0.5  # ... and tracks the target -1
-still_falling = bool(auto_alpha[:, -1].mean() < auto_alpha[:, -5].mean())
-print("alpha=auto still falling over its last 5 episodes:", still_falling)
-print("fixed alphas ordered by their final entropy:", ordered)
-assert ordered  # the sentence above says which
-assert still_falling
-assert final_entropy[0.0].mean() < final_entropy["auto"].mean()  # no bonus: less entropy
+entropy = {a: final_entropy[a].mean() for a in ALPHAS}
+fixed = [0.0, 0.05, 0.2, 1.0]
+gaussian_floor = 0.5 * math.log(2 * math.pi * math.e) - 5  # entropy of N(0, e^-10): log σ = -5
+below_uniform = math.log(2) - entropy[1.0]  # KL(π ‖ uniform on [-1, 1]) = log 2 - H(π)
+assert auto_alpha[:, -1].mean() < 0.5 * auto_alpha[:, first].mean()  # "falls from 1"
+assert abs(entropy["auto"] - (-1.0)) < 0.5  # "approaches the target of -1 nat"
+assert auto_alpha[:, -1].mean() < auto_alpha[:, -5].mean()  # "still falling at step 8000"
+assert entropy[0.0] < gaussian_floor < -3.5  # "below the floor of the Gaussian alone"
+assert max(entropy, key=entropy.get) == 1.0  # "the most random of the five"
+assert below_uniform > 0.5  # "far from uniform"
+assert all(entropy[a] <= entropy[b] for a, b in zip(fixed, fixed[1:]))  # "the larger alpha..."
+display(
+    Markdown(
+        "The automatic temperature falls from 1 to about "
+        f"{shown(auto_alpha[:, -1].mean(), 2)} by the end (mean over seeds), and the entropy of "
+        "its policy approaches the target of −1 nat (last episode: "
+        f"{shown(entropy['auto'], 2)}). α is still falling at step 8000: in a run this short "
+        r"the temperature has not reached its equilibrium. With $\alpha = 0$ nothing holds the "
+        f"entropy up: it ends at {shown(entropy[0.0], 2)} nats and the policy is nearly "
+        r"deterministic. That is below the floor of the Gaussian alone ($\log\sigma \ge -5$ "
+        r"gives $\tfrac12\log(2\pi e) - 5 \approx "
+        f"{shown(gaussian_floor, 2)}$): the mean has moved into tanh's saturation, where the "
+        r"squashed density of a narrow Gaussian piles up against $\pm 1$ and "
+        r"$-\log(1 - \tanh^2 u)$ makes $\log\pi$ very large — bang-bang torques, which is what "
+        r"swinging a pendulum up needs. With $\alpha = 1$ the policy is the most random of the "
+        f"five, at {shown(entropy[1.0], 2)} nats; yet that is {below_uniform:.2f} nats below "
+        r"the uniform policy's $\log 2 = 0.69$, and since "
+        r"$\mathrm{KL}(\pi\,\|\,\mathrm{uniform}) = \log 2 - \mathcal H(\pi)$ on $[-1, 1]$, it "
+        f"is {below_uniform:.2f} nats from uniform: far from it, even at this large bonus. The "
+        "fixed temperatures order the final entropies as their values do: the larger "
+        r"$\alpha$, the more random the policy."
+    )
+)
 
 # %% [markdown]
 # ### 1.3 The target entropy
@@ -344,10 +296,10 @@ fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
 plot_bands(target_rows, group="target_entropy", ax=ax[0])
 ax[0].set_title(f"{ENV_NOTE}: evaluation return")
 for k, t in enumerate(TARGETS):
-    steps, values = stack(*target_runs(t), "alpha")
-    band_plot(ax[1], steps, values, f"target {t}", color=f"C{k}")
-    steps, values = stack(*target_runs(t), "entropy")
-    band_plot(ax[2], steps, values, f"target {t}", color=f"C{k}")
+    steps, values = stack_runs(*target_runs(t), "alpha")
+    plot_band(ax[1], steps, values, f"target {t}", color=f"C{k}")
+    steps, values = stack_runs(*target_runs(t), "entropy")
+    plot_band(ax[2], steps, values, f"target {t}", color=f"C{k}")
     ax[2].axhline(t, color=f"C{k}", ls=":", lw=1)
 ax[1].set_yscale("log")
 ax[1].set_title(f"{ENV_NOTE}: alpha (automatic)")
@@ -363,15 +315,15 @@ target_summary = {}
 print("target   late return                  final alpha   final entropy")
 for t in TARGETS:
     late = late_return(*target_runs(t))
-    final_alpha = stack(*target_runs(t), "alpha")[1][:, -1]
-    final_ent = stack(*target_runs(t), "entropy")[1][:, -1]
+    final_alpha = stack_runs(*target_runs(t), "alpha")[1][:, -1]
+    final_ent = stack_runs(*target_runs(t), "entropy")[1][:, -1]
     target_summary[t] = (late, final_alpha, final_ent)
     print(f"{t:6.1f}  {mean_se(late)}   {final_alpha.mean():9.4f}   {final_ent.mean():9.2f}")
 # Adam moves log(alpha) by at most about alpha_lr per update, so after U updates from alpha = 1
 # the temperature cannot be much below exp(-alpha_lr * U).
-sweep, names = target_runs(min(TARGETS))
-config = load_agent(SWEEPS / sweep / names[0])[1]
-updates = int(read_csv(SWEEPS / sweep / names[0] / "progress.csv")["updates"][-1])
+sweep_dir, names = target_runs(min(TARGETS))
+config = load_agent(sweep_dir / names[0])[1]
+updates = int(read_csv(sweep_dir / names[0] / "progress.csv")["updates"][-1])
 ALPHA_FLOOR = math.exp(-config.sac.alpha_lr * updates)
 print(
     f"fastest possible fall: alpha_lr {config.sac.alpha_lr} x {updates} updates -> alpha >= "
@@ -379,24 +331,38 @@ print(
     f"{target_summary[min(TARGETS)][1].mean():.3f}"
 )
 
-# %% [markdown]
-# At the end of training: target 0: α ≈ 0.84, entropy −0.039, target −1: α ≈ 0.23, entropy −0.88, target −3: α ≈ 0.15, entropy −1.2. Not every run's entropy has reached its target within 8000 steps. The lower the target, the lower the final α. Why has the target −3 not been reached? Its $\log\alpha$ falls along an almost straight line (middle panel): Adam moves $\log\alpha$ by about `alpha_lr` $= 3\cdot10^{-4}$ per update at most, so the 7000 updates of a run can bring α from 1 down to about 0.12 and no lower; this run ends at 0.15. The temperature is **rate-limited**, not at an equilibrium: a short run with a low target needs a larger `alpha_lr` or a smaller `initial_alpha`. By the late return the targets rank −3 (−248), −1 (−249), 0 (−288). The differences are within about two standard errors: with 3 seeds per target, this sweep cannot tell the targets apart on the return.
-
 # %%
 order = sorted(target_summary)  # targets in increasing order
-alpha_ordered = bool(np.all(np.diff([target_summary[t][1].mean() for t in order]) > 0))
-entropy_ordered = bool(np.all(np.diff([target_summary[t][2].mean() for t in order]) > 0))
-follows = all(abs(target_summary[t][2].mean() - t) < 0.5 for t in order)
-print(
-    "higher target -> higher final alpha:",
-    alpha_ordered,
-    "| higher final entropy:",
-    entropy_ordered,
-    "| entropy within 0.5 nat of its target:",
-    follows,
+late, final_alpha, final_ent = (
+    {t: s[k].mean() for t, s in target_summary.items()} for k in range(3)
 )
-assert (alpha_ordered, follows) == (True, False)
-assert target_summary[min(TARGETS)][1].mean() < 1.5 * ALPHA_FLOOR  # rate-limited
+by_late = sorted(order, key=lambda t: -late[t])
+late_se = max(std_error(target_summary[t][0]) for t in order)
+assert all(np.diff([final_alpha[t] for t in order]) > 0)  # "the lower the target, the lower α"
+assert not all(abs(final_ent[t] - t) < 0.5 for t in order)  # "not every run ... reached"
+assert config.sac.alpha_lr == 3e-4 and final_alpha[min(order)] < 1.5 * ALPHA_FLOOR  # rate-limited
+assert max(late.values()) - min(late.values()) < 2 * late_se  # "within about two s.e."
+assert min(len(target_summary[t][0]) for t in order) == 3  # "with 3 seeds per target"
+display(
+    Markdown(
+        "At the end of training: "
+        + ", ".join(
+            f"target {shown(t)}: α ≈ {shown(final_alpha[t], 2)}, entropy {shown(final_ent[t], 2)}"
+            for t in TARGETS
+        )
+        + ". Not every run's entropy has reached its target within 8000 steps. The lower the "
+        f"target, the lower the final α. Why has the target {shown(min(order))} not been reached? "
+        r"Its $\log\alpha$ falls along an almost straight line (middle panel): Adam moves "
+        r"$\log\alpha$ by about `alpha_lr` $= 3\cdot10^{-4}$ per update at most, so the "
+        f"{updates} updates of a run can bring α from 1 down to about {ALPHA_FLOOR:.2f} and no "
+        f"lower; this run ends at {shown(final_alpha[min(order)], 2)}. The temperature is "
+        "**rate-limited**, not at an equilibrium: a short run with a low target needs a larger "
+        "`alpha_lr` or a smaller `initial_alpha`. By the late return the targets rank "
+        + ", ".join(f"{shown(t)} ({shown(late[t])})" for t in by_late)
+        + ". The differences are within about two standard errors: with 3 seeds per target, "
+        "this sweep cannot tell the targets apart on the return."
+    )
+)
 
 # %% [markdown]
 # ### 1.4 Exploration: how much of the state space does the policy visit?
@@ -414,6 +380,9 @@ assert target_summary[min(TARGETS)][1].mean() < 1.5 * ALPHA_FLOOR  # rate-limite
 # ever reach the goal?", which HER answers more directly.)
 
 # %%
+# NBVAL_IGNORE_OUTPUT
+# Rollouts of the saved agents: the table's last digits may differ on another CPU. The claims
+# below it are checked by asserts, and the numbers in the text are printed by `stable`.
 GRID = 24
 COVER_SEEDS = [500_000 + k for k in range(4)]  # start states: 4 seeded resets
 SNAP_STEPS = snapshot_steps(SWEEPS / "pendulum_alpha" / baseline[0])
@@ -473,7 +442,7 @@ for a in ALPHAS:
 # %%
 fig, ax = plt.subplots(figsize=(8, 4.2))
 for k, a in enumerate(ALPHAS):
-    band_plot(ax, SNAP_STEPS, coverage[a], f"alpha={a}", color=f"C{k}", marker="o", ms=3)
+    plot_band(ax, SNAP_STEPS, coverage[a], f"alpha={a}", color=f"C{k}", marker="o", ms=3)
 ax.axhline(RANDOM_COVERAGE, color="grey", ls=":", label="uniform random actions")
 ax.set(
     xlabel="snapshot (environment step)",
@@ -500,19 +469,49 @@ fig.suptitle(f"{ENV_NOTE}: where the stochastic policy goes (log visits, first s
 fig.tight_layout()
 plt.show()
 
-# %% [markdown]
-# Averaged over all snapshots, the coverage ranks the temperatures as `1.0` (0.31), `auto` (0.28), `0.2` (0.23), `0.05` (0.23), `0.0` (0.19); at the early snapshot 2000 it is `1.0` 0.38, `auto` 0.35, `0.2` 0.24, `0.05` 0.21, `0.0` 0.18. Uniform random actions cover 0.48. Coverage **falls** as training goes on, for every temperature: a policy that has learned to swing up and balance spends most of its 200 steps near the top, so it visits fewer cells. Coverage therefore measures exploration and (lack of) competence at once; a fair comparison is at the same snapshot, early. No learned policy covers as much as the uniform random warm-up: the 1000 random steps every run starts with are already the most exploratory data it gets. $\alpha = 0$ covers the least, so the folklore holds in its direction: without an entropy bonus the stochastic policy collapses and explores less. It did not cost return here (section 1.1), because Pendulum has nothing hidden to find.
-
 # %%
-i2000 = SNAP_STEPS.index(2000)
-assert all(
-    coverage[a].mean(axis=0)[-1] < coverage[a].mean(axis=0)[i2000] for a in ALPHAS
-)  # coverage falls
-assert max(c.mean() for c in coverage.values()) < RANDOM_COVERAGE
-assert all(
-    coverage[a].mean() > coverage[0.0].mean() for a in ALPHAS if a != 0.0
-)  # alpha = 0 covers the least
-print("coverage claims checked:", len(ALPHAS), "temperatures")
+# Coverage counts grid cells: it moves in steps of one cell of one seed's rollouts, 1/576/3 =
+# 0.0006 in a mean over 3 seeds. Measured on the shipped snapshots, it did not move at all:
+# the same 120 values on an Intel AVX-512 and an AMD AVX2 CPU and under the numeric profiles of
+# tools/portability.py on the AMD one. So the spread is 0, and the claims keep a margin of 3 steps.
+COVERAGE_SPREAD = 0.0
+COVERAGE_STEP = 1 / (GRID * GRID * len(coverage[0.0]))
+mean_cover = {a: coverage[a].mean() for a in ALPHAS}
+early_cover = {a: coverage[a][:, SNAP_STEPS.index(2000)].mean() for a in ALPHAS}
+margin = 3 * COVERAGE_STEP  # every comparison below holds by more than this
+assert all(coverage[a][:, -1].mean() < early_cover[a] - margin for a in ALPHAS)  # "falls"
+assert max(mean_cover.values()) < RANDOM_COVERAGE - margin  # "no learned policy covers as much"
+assert all(mean_cover[a] > mean_cover[0.0] + margin for a in ALPHAS if a != 0.0)  # "the least"
+for shares in (mean_cover, early_cover):  # the two rankings in the text cannot swap neighbours
+    ranked = sorted(shares.values())
+    assert min(np.diff(ranked)) > margin
+
+
+def cover(x):
+    return stable(x, spread=COVERAGE_SPREAD, fmt=".2f")
+
+
+display(
+    Markdown(
+        "Averaged over all snapshots, the coverage ranks the temperatures as "
+        + ", ".join(
+            f"`{a}` ({cover(mean_cover[a])})" for a in sorted(ALPHAS, key=lambda a: -mean_cover[a])
+        )
+        + "; at the early snapshot 2000 it is "
+        + ", ".join(
+            f"`{a}` {cover(early_cover[a])}" for a in sorted(ALPHAS, key=lambda a: -early_cover[a])
+        )
+        + f". Uniform random actions cover {cover(RANDOM_COVERAGE)}. Coverage **falls** as "
+        "training goes on, for every temperature: a policy that has learned to swing up and "
+        "balance spends most of its 200 steps near the top, so it visits fewer cells. Coverage "
+        "therefore measures exploration and (lack of) competence at once; a fair comparison is "
+        "at the same snapshot, early. No learned policy covers as much as the uniform random "
+        "warm-up: the 1000 random steps every run starts with are already the most exploratory "
+        r"data it gets. $\alpha = 0$ covers the least, so the folklore holds in its direction: "
+        "without an entropy bonus the stochastic policy collapses and explores less. It did not "
+        "cost return here (section 1.1), because Pendulum has nothing hidden to find."
+    )
+)
 
 # %% [markdown]
 # ### 1.5 Robustness: a heavier pendulum, a noisy motor
@@ -528,9 +527,21 @@ print("coverage claims checked:", len(ALPHAS), "temperatures")
 # * **action noise**: Gaussian noise of standard deviation 0.3 and 0.6 (in $[-1, 1]$ units, i.e.
 #   0.6 and 1.2 N m) added to every action before it is clipped.
 #
-# At $g = 10$ without noise this must reproduce the last row of each run's `eval.csv` exactly.
+# At $g = 10$ without noise this reproduces the last row of each run's `eval.csv`, up to
+# the last digits, which differ between CPUs (the cell checks it within a measured tolerance).
 
 # %%
+# NBVAL_IGNORE_OUTPUT
+# Rollouts of the saved agents: the table's last digits differ between CPUs (the 0.05 / g=12
+# entry printed -414.5 on an Intel AVX-512 CPU and -414.3 on an AMD AVX2 one). The claims are
+# checked below it, and the numbers in the text are printed by `stable`.
+# Spread of one of these means (3 seeds x 5 episodes), measured on the shipped snapshots:
+# 0.21 between an Intel AVX-512 and an AMD AVX2 CPU, at most 0.47 under the numeric
+# profiles of tools/portability.py on the AMD one (one episode of 15 moved by up to 7);
+# every other mean moved by less than 0.001.
+# Against eval.csv at g = 10 they moved by at most 6e-4: RUN_TOLERANCE allows 10x that.
+ROBUST_SPREAD = 0.5
+RUN_TOLERANCE = 0.01
 CONDITIONS = {
     "g=10": ({"g": 10.0}, 0.0),
     "g=12": ({"g": 12.0}, 0.0),
@@ -557,7 +568,8 @@ for a in ALPHAS:
             )
             robust[a][c].append(roll["rewards"].sum(axis=1).mean())
         last = read_csv(SWEEPS / "pendulum_alpha" / name / "eval.csv")["mean_return"][-1]
-        assert math.isclose(robust[a]["g=10"][-1], last, rel_tol=1e-5)  # = eval.csv, step 8000
+        # g = 10 without noise is the run's own last evaluation, up to the spread between CPUs
+        assert abs(robust[a]["g=10"][-1] - last) <= RUN_TOLERANCE
     robust[a] = {c: np.array(v) for c, v in robust[a].items()}
 print("final agents, deterministic policy, mean return of 5 episodes (mean over seeds)")
 print("alpha  " + "".join(f"{c:>11}" for c in CONDITIONS) + "   worst drop from g=10")
@@ -573,15 +585,12 @@ for a in ALPHAS:
 fig, ax = plt.subplots(figsize=(9, 4))
 width = 0.8 / len(ALPHAS)
 for k, a in enumerate(ALPHAS):
-    means = [robust[a][c].mean() for c in CONDITIONS]
-    spread = [band(robust[a][c][:, None])[1:] for c in CONDITIONS]
-    low = [m - s[0][0] for m, s in zip(means, spread, strict=True)]
-    high = [s[1][0] - m for m, s in zip(means, spread, strict=True)]
+    bands = [seed_band(robust[a][c]) for c in CONDITIONS]  # (mean, low, high) per condition
     ax.bar(
         np.arange(len(CONDITIONS)) + k * width,
-        means,
+        [mean for mean, _, _ in bands],
         width,
-        yerr=[low, high],
+        yerr=[[mean - low for mean, low, _ in bands], [high - mean for mean, _, high in bands]],
         capsize=2,
         label=f"alpha={a} (n={len(robust[a]['g=10'])})",
         color=f"C{k}",
@@ -593,18 +602,36 @@ ax.grid(alpha=0.3, axis="y")
 ax.legend(fontsize=7)
 plt.show()
 
-# %% [markdown]
-# Ranked by how little they lose under their hardest perturbation (the largest drop from $g = 10$), the temperatures come out as `0.05` (−212), `auto` (−283), `0.0` (−367), `0.2` (−421), `1.0` (−632). Head to head, the automatic temperature's policies beat those trained without an entropy bonus under 2 of the 4 perturbations (g=14, noise 0.6). The evidence is mixed: some perturbations favour the entropy bonus, others do not. The most random policy, $\alpha = 1$, loses the most: robustness does not grow with the temperature. With three seeds and five episodes per condition, read all of this as a weak signal.
-
 # %%
-wins = sum(robust["auto"][c].mean() > robust[0.0][c].mean() for c in list(CONDITIONS)[1:])
-assert wins == 2
-drop = {
-    a: min(robust[a][c].mean() for c in list(CONDITIONS)[1:]) - robust[a]["g=10"].mean()
-    for a in ALPHAS
-}
-assert min(drop, key=drop.get) == 1.0  # alpha = 1 loses the most
-print("robustness claims checked")
+perturbed = list(CONDITIONS)[1:]
+mean_return = {a: {c: robust[a][c].mean() for c in CONDITIONS} for a in ALPHAS}
+drop = {a: min(mean_return[a][c] for c in perturbed) - mean_return[a]["g=10"] for a in ALPHAS}
+by_drop = sorted(ALPHAS, key=lambda a: -drop[a])
+wins = [c for c in perturbed if mean_return["auto"][c] > mean_return[0.0][c]]
+margin = 2 * ROBUST_SPREAD  # g = 10 hardly moves (< 0.001), so a drop moves as a mean does
+assert min(np.diff(sorted(drop.values()))) > margin  # the ranking cannot swap neighbours
+assert all(abs(mean_return["auto"][c] - mean_return[0.0][c]) > margin for c in perturbed)
+assert wins == ["g=14", "noise 0.6"]  # "2 of the 4 perturbations": the evidence is mixed
+assert by_drop[-1] == 1.0  # "alpha = 1 loses the most"
+
+
+def lost(x):
+    return stable(x, spread=ROBUST_SPREAD, fmt=significant(2)).replace("-", "−")
+
+
+display(
+    Markdown(
+        "Ranked by how little they lose under their hardest perturbation (the largest drop from "
+        "$g = 10$, to two significant figures), the temperatures come out as "
+        + ", ".join(f"`{a}` ({lost(drop[a])})" for a in by_drop)
+        + ". Head to head, the automatic temperature's policies beat those trained without an "
+        f"entropy bonus under {len(wins)} of the {len(perturbed)} perturbations "
+        f"({', '.join(wins)}). The evidence is mixed: some perturbations favour the entropy "
+        r"bonus, others do not. The most random policy, $\alpha = 1$, loses the most: "
+        "robustness does not grow with the temperature. With three seeds and five episodes per "
+        "condition, read all of this as a weak signal."
+    )
+)
 
 # %% [markdown]
 # ## 2. Target networks
@@ -632,10 +659,10 @@ fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
 plot_bands(tau_rows, group="tau", ax=ax[0])
 ax[0].set_title(f"{ENV_NOTE}: evaluation return")
 for k, t in enumerate(TAUS):
-    steps, values = stack(*tau_runs(t), "q_mean")
-    band_plot(ax[1], steps, values, f"tau={t}", color=f"C{k}")
-    steps, values = stack(*tau_runs(t), "q_loss")
-    band_plot(ax[2], steps, values, f"tau={t}", color=f"C{k}")
+    steps, values = stack_runs(*tau_runs(t), "q_mean")
+    plot_band(ax[1], steps, values, f"tau={t}", color=f"C{k}")
+    steps, values = stack_runs(*tau_runs(t), "q_loss")
+    plot_band(ax[2], steps, values, f"tau={t}", color=f"C{k}")
 ax[1].set_title(f"{ENV_NOTE}: mean Q(s, a) on the batches")
 ax[2].set_yscale("log")
 ax[2].set_title(f"{ENV_NOTE}: critic loss")
@@ -650,11 +677,11 @@ SOLVED = -400  # an evaluation above this swings up and holds (a random policy s
 tau_summary = {}
 print("tau      late return                first step above -400, per seed   worst late eval")
 for t in TAUS:
-    steps, values = stack(*tau_runs(t), "mean_return", file="eval.csv")
+    steps, values = stack_runs(*tau_runs(t), "mean_return", file="eval.csv")
     reached = [int(steps[row > SOLVED][0]) if (row > SOLVED).any() else None for row in values]
     worst_late = values[:, np.isin(steps, LATE)].min()
-    q_loss = stack(*tau_runs(t), "q_loss")[1][:, -5:].mean(axis=1)  # last 5 episodes, per seed
-    q_mean = stack(*tau_runs(t), "q_mean")[1][:, -1]  # last episode, per seed
+    q_loss = stack_runs(*tau_runs(t), "q_loss")[1][:, -5:].mean(axis=1)  # last 5 episodes
+    q_mean = stack_runs(*tau_runs(t), "q_mean")[1][:, -1]  # last episode, per seed
     tau_summary[t] = {
         "late": late_return(*tau_runs(t)),
         "reached": reached,
@@ -667,22 +694,41 @@ print("tau      critic loss (last 5 episodes)   mean Q on the batches (last epis
 for t, s in tau_summary.items():
     print(f"{t:<7} {s['q_loss'].mean():14.3g}   {s['q_mean'].mean():20.1f}")
 
-# %% [markdown]
-# Late return: τ = 1.0: −1000, τ = 0.005: −249, τ = 0.0005: −1700. Worst single evaluation at steps 6000–8000 (over all seeds): τ = 1.0: −1510, τ = 0.005: −284, τ = 0.0005: −1840. Mean first step above −400 (a seed that never got there counts as 9000): τ = 1.0: 9000, τ = 0.005: 6000, τ = 0.0005: 9000. The slow target ($\tau = 0.0005$) is the slowest to learn, as expected: the values it bootstraps from lag thousands of updates behind. None of its seeds gets above −400 within 8000 steps: its mean Q ends at −24.2, barely away from the initial 0, and its critic loss is tiny because it is fitting an almost constant target — a low critic loss is not a sign of a good critic. Without a target network ($\tau = 1$) the late return is clearly worse than with SAC's default, and the run is unstable: the critic chases its own output, its loss stays about 5.6 times the default's to the end, and no seed gets above −400. The mean Q on the batches ends at −551 without a target network, −103 with τ = 0.005 and −24.2 with τ = 0.0005: the faster the target, the sooner the critic's values move from their start at 0 towards the very negative soft values of this task (section 3 measures how far the default's critic lags behind them): a fast target buys speed with instability, a slow one stability with lag.
-
 # %%
-speed = {
-    t: np.mean([x if x is not None else 9000 for x in s["reached"]]) for t, s in tau_summary.items()
-}
-assert speed[0.0005] > speed[0.005]
-assert all(x is None for x in tau_summary[0.0005]["reached"])
-assert tau_summary[1.0]["late"].mean() < tau_summary[0.005]["late"].mean() - 50
-ratio = tau_summary[1.0]["q_loss"].mean() / tau_summary[0.005]["q_loss"].mean()
-assert round(ratio, 1) == 5.6  # the ratio in the text
-assert all(x is None for x in tau_summary[1.0]["reached"])
-q = {t: s["q_mean"].mean() for t, s in tau_summary.items()}
-assert q[1.0] < q[0.005] < q.get(0.0005, np.inf)  # faster target, lower Q
-print("target-network claims checked")
+late, worst, q_mean = (
+    {t: np.mean(s[key]) for t, s in tau_summary.items()} for key in ("late", "worst_late", "q_mean")
+)
+speed = {t: np.mean([x or 9000 for x in s["reached"]]) for t, s in tau_summary.items()}
+loss_ratio = tau_summary[1.0]["q_loss"].mean() / tau_summary[0.005]["q_loss"].mean()
+assert speed[0.0005] > speed[0.005]  # "the slow target is the slowest to learn"
+assert tau_summary[0.0005]["reached"] == [None] * 3  # "none of its seeds gets above -400"
+assert tau_summary[1.0]["reached"] == [None] * 3  # "no seed gets above -400"
+assert late[1.0] < late[0.005] - 50  # "clearly worse than with SAC's default"
+assert loss_ratio > 2  # "its loss stays ... times the default's"
+assert q_mean[1.0] < q_mean[0.005] < q_mean[0.0005] < 0  # "the faster the target, the sooner"
+display(
+    Markdown(
+        "Late return: "
+        + ", ".join(f"τ = {t}: {shown(late[t])}" for t in TAUS)
+        + ". Worst single evaluation at steps 6000–8000 (over all seeds): "
+        + ", ".join(f"τ = {t}: {shown(worst[t])}" for t in TAUS)
+        + ". Mean first step above −400 (a seed that never got there counts as 9000): "
+        + ", ".join(f"τ = {t}: {shown(speed[t])}" for t in TAUS)
+        + r". The slow target ($\tau = 0.0005$) is the slowest to learn, as expected: the values "
+        "it bootstraps from lag thousands of updates behind. None of its seeds gets above −400 "
+        f"within 8000 steps: its mean Q ends at {shown(q_mean[0.0005])}, barely away from the "
+        "initial 0, and its critic loss is tiny because it is fitting an almost constant target "
+        "— a low critic loss is not a sign of a good critic. Without a target network "
+        r"($\tau = 1$) the late return is clearly worse than with SAC's default, and the run is "
+        f"unstable: the critic chases its own output, its loss stays about {shown(loss_ratio, 2)} "
+        "times the default's to the end, and no seed gets above −400. The mean Q on the batches "
+        f"ends at {shown(q_mean[1.0])} without a target network, {shown(q_mean[0.005])} with "
+        f"τ = 0.005 and {shown(q_mean[0.0005])} with τ = 0.0005: the faster the target, the "
+        "sooner the critic's values move from their start at 0 towards the very negative soft "
+        "values of this task (section 3 measures how far the default's critic lags behind "
+        "them): a fast target buys speed with instability, a slow one stability with lag."
+    )
+)
 
 # %% [markdown]
 # ## 3. Q-function stability: one critic against clipped double-Q
@@ -712,6 +758,14 @@ print("target-network claims checked")
 # of this; it is short, read it in `minisac/analysis.py`.
 
 # %%
+# NBVAL_IGNORE_OUTPUT
+# Rollouts and forward passes of the saved critics: the last digits may differ on another CPU.
+# The claims are checked below it, and the numbers in the text are printed by `stable`.
+# Spread of the means over seeds quoted in the text, measured on the shipped snapshots: the Intel
+# AVX-512 and the AMD AVX2 CPU printed the same table; under the numeric profiles of
+# tools/portability.py on the AMD one they moved by at most 0.0014 (one seed's bias at one
+# snapshot by at most 0.012).
+BIAS_SPREAD = 0.002
 BIAS_SEEDS = [700_000 + k for k in range(8)]
 critic_runs = {
     "twin (min of 2)": ("pendulum_alpha", runs("pendulum_alpha", alpha="auto")),
@@ -760,7 +814,7 @@ styles = {
     "single": dict(color="C3"),
 }
 for k, v in bias.items():
-    band_plot(ax1, SNAP_STEPS, v, k, marker="o", ms=3, **styles[k])
+    plot_band(ax1, SNAP_STEPS, v, k, marker="o", ms=3, **styles[k])
 ax1.axhline(0, color="grey", lw=1)
 ax1.set(
     xlabel="snapshot (environment step)",
@@ -782,20 +836,45 @@ ax2.grid(alpha=0.3)
 ax2.legend(fontsize=7, markerscale=4)
 plt.show()
 
-# %% [markdown]
-# The first thing the measurement shows is not the one the folklore predicts: early in training **both** kinds of critic overestimate, by hundreds (snapshots up to 3000: twin 687, single 691). That cannot be the maximisation bias that the minimum removes, since twin and single show it alike. Pendulum's true soft values are large and negative (hundreds to over a thousand), the critics start near 0, and the regression towards a bootstrapped target closes that gap only gradually (the target inherits the optimism, about $1/(1-\gamma) = 100$ steps deep). The bias shrinks as the critics catch up and the policy improves. Over the last three snapshots (6000–8000) the single critic's bias averages −13.7 ± 2.7 and the twin minimum's 9.05 ± 23 (mean ± s.e. over seeds). The difference is within two standard errors: on Pendulum, at this scale, the measurement cannot separate one critic from two. Whatever maximisation bias notebook 03's mechanism adds here is small next to the learning lag and the seed-to-seed spread. Within the twin, the minimum is below critic 1 alone by construction, but only by 0.24 on average: notebook 03's downward pull of the minimum, $-\sigma/\sqrt\pi$ for independent errors, is small here because two critics trained on the same batches towards the same target make strongly correlated errors.
-
 # %%
-twin, single = bias["twin (min of 2)"], bias["single"]
-assert tail < 2.0  # the left-out tail is negligible
-assert np.all(twin <= bias["twin, critic 1 alone"] + 1e-9)  # min <= one member
+twin, single, critic_1 = bias["twin (min of 2)"], bias["single"], bias["twin, critic 1 alone"]
 early = [j for j, s in enumerate(SNAP_STEPS) if s <= 3000]
-assert min(twin[:, early].mean(), single[:, early].mean()) > 100
-late = {k: v[:, -3:].mean(axis=1) for k, v in bias.items()}  # per seed
+late = {k: v[:, -3:].mean(axis=1) for k, v in bias.items()}  # per seed, snapshots 6000-8000
 gap = late["single"].mean() - late["twin (min of 2)"].mean()
 noise = 2 * max(std_error(late["single"]), std_error(late["twin (min of 2)"]))
-assert abs(gap) < noise
-print("critic claims checked")
+assert tail < 2.0  # "under 2": the left-out tail is negligible
+assert np.all(twin <= critic_1 + 1e-9)  # the minimum is below one member, by construction
+assert min(twin[:, early].mean(), single[:, early].mean()) > 100  # "overestimate by hundreds"
+assert abs(gap) < noise - 2 * BIAS_SPREAD  # "within two standard errors", on any CPU
+
+
+def biased(x, digits):
+    return stable(x, spread=BIAS_SPREAD, fmt=significant(digits)).replace("-", "−")
+
+
+display(
+    Markdown(
+        "The first thing the measurement shows is not the one the folklore predicts: early in "
+        "training **both** kinds of critic overestimate, by hundreds (snapshots up to 3000: "
+        f"twin {biased(twin[:, early].mean(), 3)}, single {biased(single[:, early].mean(), 3)})."
+        " That cannot be the maximisation bias that the minimum removes, since twin and single "
+        "show it alike. Pendulum's true soft values are large and negative (hundreds to over a "
+        "thousand), the critics start near 0, and the regression towards a bootstrapped target "
+        "closes that gap only gradually (the target inherits the optimism, about "
+        r"$1/(1-\gamma) = 100$ steps deep). The bias shrinks as the critics catch up and the "
+        "policy improves. Over the last three snapshots (6000–8000) the single critic's bias "
+        f"averages {biased(late['single'].mean(), 2)} ± {biased(std_error(late['single']), 2)} "
+        f"and the twin minimum's {biased(late['twin (min of 2)'].mean(), 2)} ± "
+        f"{biased(std_error(late['twin (min of 2)']), 2)} (mean ± s.e. over seeds). The "
+        "difference is within two standard errors: on Pendulum, at this scale, the measurement "
+        "cannot separate one critic from two. Whatever maximisation bias notebook 03's "
+        "mechanism adds here is small next to the learning lag and the seed-to-seed spread. "
+        "Within the twin, the minimum is below critic 1 alone by construction, but only by "
+        f"{biased((critic_1 - twin).mean(), 1)} on average: notebook 03's downward pull of the "
+        r"minimum, $-\sigma/\sqrt\pi$ for independent errors, is small here because two critics "
+        "trained on the same batches towards the same target make strongly correlated errors."
+    )
+)
 
 # %% [markdown]
 # ## 4. Quiz

@@ -1,0 +1,74 @@
+"""Claims of notebooks/06_what_makes_sac_work about the shipped sweeps, as fast pytest checks.
+
+The notebook asserts each claim of its text beside it; these tests check, from the shipped files
+alone, what its prose states without a code cell: the settings the introduction gives for every
+run, that every planned run finished, that the package's readers agree with sweep.csv, and the
+α = 1 entropy sentence.
+"""
+
+import json
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from minisac.analysis import eval_rows, finished_runs, select_runs, stack_runs
+from minisac.runio import find_results_dir
+from minisac.sweep import load_sweep
+
+SWEEPS = find_results_dir() / "sweeps"
+NAMES = ["pendulum_alpha", "pendulum_critics", "pendulum_tau", "pendulum_target_entropy"]
+
+
+@pytest.mark.parametrize("sweep", NAMES)
+def test_every_planned_run_finished(sweep):
+    spec = tomllib.loads((SWEEPS / sweep / "spec.toml").read_text())
+    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec["grid"].values())
+    folders = sorted(p.name for p in (SWEEPS / sweep).iterdir() if p.is_dir())
+    assert finished_runs(SWEEPS / sweep) == folders and len(folders) == planned
+
+
+@pytest.mark.parametrize("sweep", NAMES)
+def test_every_run_has_the_settings_the_introduction_states(sweep):
+    """64 x 64 networks, 8000 steps, 1000 warm-up steps, 5 evaluation episodes and a snapshot
+    every 1000 steps, on Pendulum-v1."""
+    for run in finished_runs(SWEEPS / sweep):
+        config = json.loads((SWEEPS / sweep / run / "config.json").read_text())
+        assert (config["env_id"], config["steps"]) == ("Pendulum-v1", 8000)
+        assert (config["eval_every"], config["eval_episodes"], config["snapshot_every"]) == (
+            1000,
+            5,
+            1000,
+        )
+        assert config["sac"]["hidden"] == [64, 64] and config["sac"]["learning_starts"] == 1000
+
+
+@pytest.mark.parametrize("sweep", NAMES)
+def test_eval_rows_are_the_rows_of_sweep_csv(sweep):
+    shipped = load_sweep(SWEEPS / sweep)
+    rows = eval_rows(SWEEPS / sweep, finished_runs(SWEEPS / sweep))
+    key = lambda r: (r["run"], r["step"])  # noqa: E731
+    assert sorted(map(key, rows)) == sorted(map(key, shipped))
+    by_key = {key(r): r for r in shipped}
+    for row in rows:
+        expected = by_key[key(row)]
+        returns = ("mean_return", "std_return")
+        assert {k: expected[k] for k in row if k not in returns} == {
+            k: v for k, v in row.items() if k not in returns
+        }
+        assert [expected[k] for k in returns] == pytest.approx([row[k] for k in returns], rel=1e-12)
+
+
+def test_alpha_1_policy_is_the_most_random_but_far_from_uniform():
+    """Section 1.2: at α = 1 the final entropy estimate is 0.035 nats, the highest of the five
+    temperatures, and 0.66 nats below the uniform policy's log 2 (its KL from uniform)."""
+    sweep = SWEEPS / "pendulum_alpha"
+    names = finished_runs(sweep)
+    final = {
+        a: stack_runs(sweep, select_runs(names, alpha=a), "entropy")[1][:, -1].mean()
+        for a in ("auto", 0.0, 0.05, 0.2, 1.0)
+    }
+    assert max(final, key=final.get) == 1.0
+    assert f"{final[1.0]:.3f}" == "0.035"
+    assert f"{np.log(2) - final[1.0]:.2f}" == "0.66"
