@@ -236,6 +236,12 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--address", default=None, help="Ray cluster address (default: start Ray locally)"
     )
+    p.add_argument(
+        "--storage",
+        default=None,
+        help="Ray: where the runs keep their folders, a path or fsspec URI such as "
+        "s3://bucket/sweeps/x (default: out itself); out/ gets a copy",
+    )
     p.add_argument("--dry-run", action="store_true", help="print the runs and their state")
     p.add_argument(
         "--aggregate", action="store_true", help="only (re)write out/sweep.csv from the runs"
@@ -253,23 +259,33 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if args.aggregate:
         print(f"wrote {aggregate(sweep)}")
         return 0
-    if args.address is not None and args.backend != "ray":
-        raise ValueError("--address is for --backend ray.")
+    for option in ("address", "storage"):
+        if getattr(args, option) is not None and args.backend != "ray":
+            raise ValueError(f"--{option} is for --backend ray.")
     command = ["python", "-m", "minisac", *sys.argv[1:]]
     try:
-        outcomes = run_sweep(sweep, args.workers, args.backend, args.address, command)
+        outcomes = run_sweep(
+            sweep, args.workers, args.backend, args.address, command, storage=args.storage
+        )
     except KeyboardInterrupt:
         print("interrupted; run the same command again to resume.", file=sys.stderr)
         return 130
     failed = [o for o in outcomes if o.status == "failed"]
-    interrupted = [o for o in outcomes if o.status == "interrupted"]
+    stopped = [o for o in outcomes if o.status in ("interrupted", "not started")]
     print(f"wrote {sweep.out / 'sweep.csv'}")
     for outcome in failed:
         print(f"failed: {outcome.name}: {outcome.error}", file=sys.stderr)
     if failed:
         print(f"{len(failed)} of {len(outcomes)} runs failed.", file=sys.stderr)
         return 1
-    return 130 if interrupted else 0
+    if stopped:
+        print(
+            f"interrupted: {len(stopped)} of {len(outcomes)} runs unfinished; run the same "
+            f"command again to continue them.",
+            file=sys.stderr,
+        )
+        return 130
+    return 0
 
 
 register("sweep", add_sweep_arguments, run_sweep_command, "run a grid of settings x seeds")

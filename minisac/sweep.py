@@ -29,8 +29,13 @@ Conventions:
   starts over. If a run folder holds a run with other settings (``steps`` aside), the sweep
   stops before it writes anything.
 * **Backends.** ``local`` runs each run in a worker process of its own (``--workers N``, default
-  one per CPU); ``ray`` submits one Ray task per run (``num_cpus=1``) to ``ray.init(address=...)``.
-  Ray is optional (``pip install 'minisac[ray]'``) and imported only when asked for.
+  one per CPU); ``ray`` submits one Ray task per run (``num_cpus=1``) to ``ray.init(address=...)``
+  and needs no shared folder (see :mod:`minisac.sweep_ray`). Ray is optional
+  (``pip install 'minisac[ray]'``) and imported only when asked for.
+* **Ctrl-C** (SIGINT to the sweep) starts no new run and makes every running run stop at the end
+  of its episode with a checkpoint; a second Ctrl-C stops the runs at once (their last
+  checkpoints remain), a third exits without waiting. Running the same command again continues
+  each run as ``train --resume`` would (exactly, with ``save_buffer = true``).
 * **Failures stay local.** A run that raises is reported at the end (its traceback is in
   ``out/<run name>/error.txt``); the other runs go on.
 * **Outputs** of the sweep itself: ``out/sweep.csv`` (one row per run and evaluation, see
@@ -40,6 +45,7 @@ Conventions:
 
 from __future__ import annotations
 
+import _thread
 import csv
 import dataclasses
 import datetime
@@ -50,15 +56,18 @@ import multiprocessing
 import os
 import shlex
 import shutil
+import signal
 import sys
+import threading
 import time
 import tomllib
 import traceback
 from collections import Counter
-from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from minisac.runio import git_commit, read_csv
 from minisac.sac import SACConfig, parse_alpha
@@ -501,24 +510,85 @@ def run_state(plan: RunPlan) -> str:
 # ----------------------------------------------------------------------------------------------
 # Running one run (inside a worker process or a Ray task)
 # ----------------------------------------------------------------------------------------------
+STOP_AT_EPISODE_END = 1  # stop levels: the sweep's first Ctrl-C ...
+STOP_NOW = 2  # ... and its second (a third exits without waiting for the runs)
+POLL_S = 0.2  # how often the sweep and each run look for a stop request
+
+
 @dataclass
 class RunOutcome:
-    """What became of one run: ``finished``, ``skipped`` (was done), ``interrupted`` or
-    ``failed`` (``error`` says why)."""
+    """What became of one run: ``finished``, ``skipped`` (was done), ``interrupted`` (stopped
+    with its checkpoint: a rerun resumes it), ``not started`` (the sweep was stopped first) or
+    ``failed`` (``error`` says why). ``node`` says where it ran (Ray only)."""
 
     name: str
     status: str
     seconds: float = 0.0
     final_return: float | None = None
     error: str | None = None
+    node: str | None = None
 
     def describe(self) -> str:
         if self.status == "failed":
             return f"{self.name}: FAILED: {self.error}"
         if self.status == "skipped":
             return f"{self.name}: already finished, skipped"
+        if self.status == "not started":
+            return f"{self.name}: not started (the sweep was stopped)"
         ret = "" if self.final_return is None else f", final mean_return {self.final_return:.4g}"
-        return f"{self.name}: {self.status} in {self.seconds:.1f} s{ret}"
+        where = "" if self.node is None else f" on {self.node}"
+        return f"{self.name}: {self.status} in {self.seconds:.1f} s{where}{ret}"
+
+
+class StopWatcher:
+    """Turns the sweep's stop level into the SIGINTs that :func:`~minisac.train.train` obeys.
+
+    ``train`` stops at the next episode end with a checkpoint on its first SIGINT and at once on
+    the second. A sweep's runs do not see the terminal's Ctrl-C (local workers get a process
+    group of their own, Ray workers block SIGINT); instead the sweep raises a stop level that
+    ``level()`` reads, and this thread beside the run passes each new level on as one simulated
+    SIGINT (``_thread.interrupt_main``, which reaches the main thread even where SIGINT is
+    blocked). Until ``train`` has installed its handler a SIGINT would be lost, so it waits.
+    """
+
+    def __init__(self, level: Callable[[], int]) -> None:
+        self.level = level
+        self.sent = 0
+        self._ignore = self._ignore_outside_train  # one bound method, to compare by identity
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="stop-watcher", daemon=True)
+        self._previous = None
+
+    def _ignore_outside_train(self, signum, frame) -> None:
+        """SIGINT before or after ``train``: nothing to stop (the level is checked first)."""
+
+    def __enter__(self) -> StopWatcher:
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._ignore)
+        except ValueError:  # not the main thread: train() cannot be signalled, so do nothing
+            return self
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+    def _read_level(self) -> int:
+        try:
+            return min(self.level(), STOP_NOW)
+        except Exception:  # noqa: BLE001  (the sweep's controller is gone: nothing new to pass on)
+            return self.sent
+
+    def _watch(self) -> None:
+        while not self._done.wait(POLL_S):
+            train_listens = signal.getsignal(signal.SIGINT) is not self._ignore
+            if train_listens and self.sent < self._read_level():
+                self.sent += 1  # one per poll, so that train's handler sees each in turn
+                _thread.interrupt_main(signal.SIGINT)
 
 
 def _clear_logs(run_dir: Path) -> None:
@@ -527,15 +597,30 @@ def _clear_logs(run_dir: Path) -> None:
         (run_dir / name).unlink(missing_ok=True)
 
 
-def execute_run(config: TrainConfig, state: str, command: list[str]) -> RunOutcome:
-    """Train one run (``state`` from :func:`run_state`); never raises for a failing run."""
+def _no_stop() -> int:
+    return 0
+
+
+def execute_run(
+    config: TrainConfig, state: str, command: list[str], stop_level: Callable[[], int] = _no_stop
+) -> RunOutcome:
+    """Train one run (``state`` from :func:`run_state`); never raises for a failing run.
+
+    ``stop_level()`` is the sweep's stop request (see :class:`StopWatcher`): a run asked to stop
+    before it starts does not start.
+    """
     run_dir = Path(config.out)
+    if stop_level():
+        return RunOutcome(run_dir.name, "not started")
     t0 = time.perf_counter()
     try:
         (run_dir / "error.txt").unlink(missing_ok=True)
         if state == "restart":
             _clear_logs(run_dir)
-        result = train(config, resume=state == "resume", command=command)
+        with StopWatcher(stop_level):
+            result = train(config, resume=state == "resume", command=command)
+    except KeyboardInterrupt:  # the second stop request: at once, the last checkpoint remains
+        return RunOutcome(run_dir.name, "interrupted", time.perf_counter() - t0)
     except Exception as err:  # noqa: BLE001  (one failing run must not stop the sweep)
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(traceback.format_exc())
@@ -548,8 +633,24 @@ def execute_run(config: TrainConfig, state: str, command: list[str]) -> RunOutco
 
 
 # ----------------------------------------------------------------------------------------------
-# Backends: each yields one RunOutcome per pending run, as the runs end
+# Backends: start the runs, report them as they end, pass a stop request on
 # ----------------------------------------------------------------------------------------------
+class Backend(Protocol):
+    """What the sweep needs from a backend (:class:`LocalBackend`, ``sweep_ray.RayBackend``)."""
+
+    def busy(self) -> bool:
+        """Some run has not been reported yet."""
+
+    def poll(self, timeout: float) -> list[RunOutcome]:
+        """The runs that ended, waiting up to ``timeout`` seconds for one."""
+
+    def request_stop(self, level: int) -> None:
+        """Start no new run; running runs stop (1: at their episode end, 2: at once)."""
+
+    def close(self, now: bool = False) -> None:
+        """Release the workers; ``now``: kill them without waiting."""
+
+
 def default_workers() -> int:
     """The CPUs this process may use (one single-threaded run per CPU)."""
     if hasattr(os, "sched_getaffinity"):
@@ -557,25 +658,69 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
-def run_local(
-    pending: list[tuple[RunPlan, str]], workers: int, command: list[str]
-) -> Iterator[RunOutcome]:
+_WORKER_STOP_LEVEL = None  # in a local worker process: the sweep's shared stop level
+
+
+def _start_local_worker(stop_level) -> None:
+    """First thing in each local worker: a process group of its own, so that the terminal's
+    Ctrl-C reaches only the sweep, which passes it on through ``stop_level``."""
+    global _WORKER_STOP_LEVEL
+    if hasattr(os, "setpgrp"):
+        os.setpgrp()
+    _WORKER_STOP_LEVEL = stop_level
+
+
+def _read_worker_stop_level() -> int:
+    return _WORKER_STOP_LEVEL.value
+
+
+def _run_in_local_worker(config: TrainConfig, state: str, command: list[str]) -> RunOutcome:
+    return execute_run(config, state, command, _read_worker_stop_level)
+
+
+class LocalBackend:
     """Runs in ``workers`` fresh ("spawn") processes; a crashed worker fails only its run."""
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {
-            pool.submit(execute_run, plan.config, state, command): plan for plan, state in pending
+
+    def __init__(self, pending: list[tuple[RunPlan, str]], workers: int, command: list[str]):
+        context = multiprocessing.get_context("spawn")
+        self.stop_level = context.Value("i", 0)
+        self.pool = ProcessPoolExecutor(
+            workers,
+            mp_context=context,
+            initializer=_start_local_worker,
+            initargs=(self.stop_level,),
+        )
+        self.running: dict[Future, str] = {
+            self.pool.submit(_run_in_local_worker, plan.config, state, command): plan.name
+            for plan, state in pending
         }
+
+    def busy(self) -> bool:
+        return bool(self.running)
+
+    def poll(self, timeout: float) -> list[RunOutcome]:
+        done, _ = wait(self.running, timeout=timeout, return_when=FIRST_COMPLETED)
+        return [self._outcome(future, self.running.pop(future)) for future in done]
+
+    @staticmethod
+    def _outcome(future: Future, name: str) -> RunOutcome:
+        if future.cancelled():
+            return RunOutcome(name, "not started")
         try:
-            for future in as_completed(futures):
-                try:
-                    yield future.result()
-                except Exception as err:  # noqa: BLE001  (the worker process died)
-                    name = futures[future].name
-                    yield RunOutcome(name, "failed", error=f"worker process died: {err!r}")
-        except KeyboardInterrupt:  # running runs got the SIGINT too and checkpoint
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
+            return future.result()
+        except Exception as err:  # noqa: BLE001  (the worker process died)
+            return RunOutcome(name, "failed", error=f"worker process died: {err!r}")
+
+    def request_stop(self, level: int) -> None:
+        self.stop_level.value = level
+        for future in self.running:
+            future.cancel()  # succeeds for the runs still queued; a started one checks the level
+
+    def close(self, now: bool = False) -> None:
+        if now:  # the workers have their own process group: nothing else stops them
+            for process in list(self.pool._processes.values()):  # noqa: SLF001
+                process.kill()
+        self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 def import_ray():
@@ -587,35 +732,60 @@ def import_ray():
     return ray
 
 
-def run_ray(
-    pending: list[tuple[RunPlan, str]], address: str | None, command: list[str]
-) -> Iterator[RunOutcome]:
-    """One Ray task per run (num_cpus=1). ``address``: a cluster ("auto", "ray://host:10001");
-    None starts Ray on this machine. On a cluster, ``out`` must be a shared folder."""
-    ray = import_ray()
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(address=address)
-    task = ray.remote(num_cpus=1)(execute_run)
-    names = {}
-    for plan, state in pending:
-        names[task.remote(plan.config, state, command)] = plan.name
-    waiting = list(names)
-    try:
-        while waiting:
-            (ref,), waiting = ray.wait(waiting, num_returns=1)
-            try:
-                yield ray.get(ref)
-            except Exception as err:  # noqa: BLE001  (the task's worker died)
-                yield RunOutcome(names[ref], "failed", error=f"Ray task failed: {err}")
-    finally:
-        if started_here:
-            ray.shutdown()
-
-
 # ----------------------------------------------------------------------------------------------
 # The sweep
 # ----------------------------------------------------------------------------------------------
+STOP_MESSAGES = {
+    STOP_AT_EPISODE_END: "stopping: no new run starts; each running run stops at the end of its "
+    "episode with a checkpoint (Ctrl-C again: stop the runs at once)",
+    STOP_NOW: "stopping the runs at once; their last checkpoints remain (Ctrl-C again: exit "
+    "without waiting for them)",
+}
+
+
+class SweepInterrupt:
+    """The sweep's SIGINT handler: each Ctrl-C raises ``level``; the third exits at once."""
+
+    def __init__(self) -> None:
+        self.level = 0
+        self._previous = None
+
+    def __enter__(self) -> SweepInterrupt:
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread: Ctrl-C is not ours to handle
+            self._previous = None
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.level += 1
+        if self.level > STOP_NOW:
+            raise KeyboardInterrupt
+        print(f"\n{STOP_MESSAGES[self.level]}", file=sys.stderr, flush=True)
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def run_all(backend: Backend, interrupt: SweepInterrupt, total: int) -> list[RunOutcome]:
+    """Collect every run's outcome, printing each; pass each new Ctrl-C on to the backend."""
+    outcomes, passed_on = [], 0
+    try:
+        while backend.busy():
+            if interrupt.level > passed_on:
+                passed_on = interrupt.level
+                backend.request_stop(passed_on)
+            for outcome in backend.poll(POLL_S):
+                outcomes.append(outcome)
+                print(f"[{len(outcomes)}/{total}] {outcome.describe()}", flush=True)
+        backend.close()
+    except KeyboardInterrupt:
+        backend.close(now=True)
+        raise
+    return outcomes
+
+
 def _command_line() -> list[str]:
     return ["python", "-m", "minisac", *sys.argv[1:]]
 
@@ -629,29 +799,47 @@ def write_provenance(sweep: Sweep, command: list[str]) -> None:
         f.write(f"{date}  git {git_commit() or 'unknown'}  {shlex.join(command)}\n")
 
 
+def _check_backend(backend: str, storage: str | None) -> None:
+    if backend not in ("local", "ray"):
+        raise SweepError(f"backend must be 'local' or 'ray', got {backend!r}.")
+    if storage is not None and backend != "ray":
+        raise SweepError("storage is for the Ray backend; local runs write out/ directly.")
+    if backend == "ray":
+        import_ray()  # fail before writing anything
+
+
 def run_sweep(
     sweep: Sweep | str | Path,
     workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
     command: list[str] | None = None,
+    storage: str | None = None,
 ) -> list[RunOutcome]:
     """Run every unfinished run of a sweep, then write ``out/sweep.csv``; one outcome per run.
+
+    Ctrl-C (SIGINT) starts no new run and stops each running one at its episode end with a
+    checkpoint; a second stops them at once; a third exits without waiting. Run the same
+    command again to continue.
 
     Args:
         sweep: a :class:`Sweep` or the path of its spec.
         workers: local worker processes (default: one per CPU); ignored by Ray.
-        backend: ``"local"`` (worker processes) or ``"ray"`` (Ray tasks, see :func:`run_ray`).
+        backend: ``"local"`` (worker processes) or ``"ray"`` (see :mod:`minisac.sweep_ray`).
         address: the Ray cluster to join (``ray.init(address=...)``); None: a local Ray.
         command: the command line recorded in COMMAND.txt and config.json (default sys.argv).
+        storage: Ray only: where runs keep their folders, a path or fsspec URI (default out).
     """
     if not isinstance(sweep, Sweep):
         sweep = load_spec(sweep)
-    if backend not in ("local", "ray"):
-        raise SweepError(f"backend must be 'local' or 'ray', got {backend!r}.")
-    if backend == "ray":
-        import_ray()  # fail before writing anything
+    _check_backend(backend, storage)
     command = command if command is not None else _command_line()
+    store = None
+    if backend == "ray":
+        from minisac.sweep_ray import RunStore
+
+        store = RunStore(storage if storage is not None else sweep.out)
+        store.pull(sweep)
     refuse_conflicts(sweep)
     states = [(plan, run_state(plan)) for plan in sweep.runs]
     counts = Counter(state for _, state in states)
@@ -665,13 +853,17 @@ def run_sweep(
     pending = [(plan, state) for plan, state in states if state != "done"]
     write_provenance(sweep, command)
     if pending:
-        if backend == "ray":
-            results = run_ray(pending, address, command)
-        else:
-            results = run_local(pending, min(workers or default_workers(), len(pending)), command)
-        for i, outcome in enumerate(results, start=1):
-            print(f"[{i}/{len(pending)}] {outcome.describe()}", flush=True)
-            outcomes.append(outcome)
+        with SweepInterrupt() as interrupt:
+            if store is not None:
+                from minisac.sweep_ray import RayBackend, check_arrival
+
+                runs = RayBackend(pending, address, store, command)
+                outcomes += check_arrival(sweep, store, run_all(runs, interrupt, len(pending)))
+            else:
+                runs = LocalBackend(
+                    pending, min(workers or default_workers(), len(pending)), command
+                )
+                outcomes += run_all(runs, interrupt, len(pending))
     aggregate(sweep)
     order = {plan.name: i for i, plan in enumerate(sweep.runs)}
     return sorted(outcomes, key=lambda o: order[o.name])

@@ -21,7 +21,7 @@ from minisac.sweep import (
     run_name,
     run_sweep,
 )
-from minisac.train import TrainConfig, read_csv, train
+from minisac.train import TrainConfig, read_csv
 
 torch.set_num_threads(1)
 
@@ -321,74 +321,8 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, capsys):
 
 
 # ----------------------------------------------------------------------------------------------
-# Ray, with a fake module that runs each task inline
+# Ray: its real-cluster test is tests/test_sweep_ray.py; without Ray, the message
 # ----------------------------------------------------------------------------------------------
-class FakeRef:
-    def __init__(self, value):
-        self.value = value
-
-
-class FakeRay:
-    """The part of Ray's API that minisac.sweep uses; tasks run at once, in this process."""
-
-    def __init__(self):
-        self.calls = []
-        self.initialized = False
-
-    def is_initialized(self):
-        return self.initialized
-
-    def init(self, address=None):
-        self.calls.append(("init", address))
-        self.initialized = True
-
-    def shutdown(self):
-        self.calls.append(("shutdown",))
-        self.initialized = False
-
-    def remote(self, **options):
-        fake = self
-
-        def decorate(fn):
-            class Task:
-                def remote(self, *args):
-                    fake.calls.append(("task", options, args[0].out))
-                    return FakeRef(fn(*args))
-
-            return Task()
-
-        return decorate
-
-    def wait(self, refs, num_returns=1):
-        return refs[:num_returns], refs[num_returns:]
-
-    def get(self, ref):
-        return ref.value
-
-
-def test_ray_backend_runs_one_task_per_run_and_resumes(tmp_path, monkeypatch):
-    spec = tiny_spec(tmp_path / "out", {}, seeds=[0, 1])
-    spec["base"]["save_buffer"] = True  # an exact resume
-    sweep = load_spec(write_spec(tmp_path / "seeds.toml", spec))
-    interrupted = train(sweep.runs[0].config, stop_after=200)  # leaves a checkpoint at 200
-    assert interrupted["status"] == "interrupted"
-    assert minisac.sweep.run_state(sweep.runs[0]) == "resume"
-    fake = FakeRay()
-    monkeypatch.setitem(sys.modules, "ray", fake)
-    outcomes = run_sweep(sweep, backend="ray", address="ray://head:10001", command=["x"])
-    assert [(o.name, o.status) for o in outcomes] == [
-        ("seed=0", "finished"),
-        ("seed=1", "finished"),
-    ]
-    assert fake.calls[0] == ("init", "ray://head:10001") and fake.calls[-1] == ("shutdown",)
-    tasks = [c for c in fake.calls if c[0] == "task"]
-    assert [c[1] for c in tasks] == [{"num_cpus": 1}, {"num_cpus": 1}]
-    assert [c[2] for c in tasks] == [r.config.out for r in sweep.runs]
-    for run in sweep.runs:
-        assert eval_steps(run.run_dir) == [150, 300]  # no row written twice by the resume
-    assert [r["seed"] for r in load_sweep(sweep.out)] == [0, 0, 1, 1]
-
-
 def test_missing_ray_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
     path = write_spec(tmp_path / "s.toml", tiny_spec(tmp_path / "out", {"alpha": [0.1]}))
@@ -429,3 +363,12 @@ def test_plot_bands_draws_the_mean_and_the_right_band():
     auto_band, fixed_band = (c.get_paths()[0].vertices[:, 1] for c in ax.collections)
     np.testing.assert_allclose([auto_band.min(), auto_band.max()], [5.0 - se, 6.0 + se])
     np.testing.assert_allclose([fixed_band.min(), fixed_band.max()], [-2.0, 3.0])
+
+
+def test_storage_is_for_the_ray_backend(tmp_path, capsys):
+    path = write_spec(tmp_path / "s.toml", tiny_spec(tmp_path / "out", {"alpha": [0.1]}))
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", str(path), "--storage", "s3://bucket/sweeps/x"])
+    assert info.value.code == 2
+    assert "--storage is for --backend ray" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,379 @@
+"""The Ray backend of :mod:`minisac.sweep`: one plain Ray task per run, on any node of a cluster.
+
+How a run travels, assuming no folder that every node shares:
+
+1. **Code and versions.** The sweep's Ray job carries minisac's code (``runtime_env`` with
+   ``py_modules=[minisac]``), and each task the versions the driver runs (:func:`versions`). A worker whose
+   Python, torch, numpy, gymnasium or minisac source differ refuses the run with a message: an
+   exact resume needs the same versions everywhere.
+2. **Storage.** Run folders live in the sweep's *storage* (:class:`RunStore`): ``out`` itself by
+   default, or any fsspec URI (``s3://bucket/sweeps/x``, ``gs://...``, a folder all nodes mount).
+   A task copies its run folder from storage to a temporary folder on its own node, works out
+   there whether to start or resume it, and trains there.
+3. **Checkpoints reach storage.** While the run trains, :class:`FolderSync` copies the folder to
+   storage after each new checkpoint, and once more when the run ends; ``checkpoint.pt`` is
+   written last, so storage never holds a checkpoint without the logs before it.
+4. **A lost worker or node.** Ray runs the task again elsewhere (``max_retries``); the new
+   attempt finds the last checkpoint in storage and resumes from it. When the retries are used
+   up, the run fails with Ray's own cause ("the worker died ...") and the node it was on.
+5. **Ctrl-C.** A small actor, :class:`SweepControl`, holds the sweep's stop level; each task's
+   :class:`~minisac.sweep.StopWatcher` polls it and makes ``train`` stop at its episode end.
+6. **Back to out/.** The driver copies storage into ``out/`` before and after the runs
+   (:meth:`RunStore.pull`), so ``out/`` ends up holding ordinary run folders.
+
+Tune was not used: a minisac run folder already is a resumable trial (checkpoints with RNG,
+optimiser and buffer, incremental reruns, ``sweep.csv``), and Tune's SIGINT handling stops
+trials without letting them checkpoint at their episode end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import os
+import platform
+import posixpath
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+
+import fsspec
+
+import minisac
+from minisac.sweep import (
+    STOP_AT_EPISODE_END,
+    RunOutcome,
+    RunPlan,
+    Sweep,
+    execute_run,
+    import_ray,
+    last_eval_step,
+    run_state,
+)
+from minisac.train import TrainConfig
+
+MAX_RETRIES = 3  # attempts after a lost worker or node, each resuming from the last checkpoint
+CHECKPOINT, BUFFER = "checkpoint.pt", "buffer.pt"
+PARTIAL = ".uploading"  # suffix of a file being written to storage
+
+
+# ----------------------------------------------------------------------------------------------
+# Versions: the driver's and a worker's must agree
+# ----------------------------------------------------------------------------------------------
+class VersionMismatch(RuntimeError):
+    """A worker runs other versions than the driver; the message lists them."""
+
+
+@functools.cache
+def source_digest() -> str:
+    """A short hash of minisac's Python source, the same wherever the same code runs."""
+    root = Path(minisac.__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+def versions() -> dict[str, str]:
+    """What a run's numbers depend on: Python, torch, numpy, gymnasium and minisac's source."""
+    import gymnasium
+    import numpy
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "gymnasium": gymnasium.__version__,
+        "minisac": f"{minisac.__version__} (source {source_digest()})",
+    }
+
+
+def check_versions(driver: dict[str, str], where: str = "this worker") -> None:
+    """Raise VersionMismatch when this process's :func:`versions` differ from ``driver``."""
+    mine = versions()
+    differences = [
+        f"{key} {value} on the driver, {mine.get(key)} here"
+        for key, value in driver.items()
+        if mine.get(key) != value
+    ]
+    if differences:
+        raise VersionMismatch(
+            f"{where} runs other versions than the driver: {'; '.join(differences)}. Install "
+            f"the same ones on every node (pip install -r environment.lock -r "
+            f"requirements-ray.lock); a run resumed elsewhere must compute the same numbers."
+        )
+
+
+def runtime_env() -> dict:
+    """Ship minisac's code with every task, and keep each run single-threaded."""
+    return {
+        "py_modules": [str(Path(minisac.__file__).parent)],
+        "excludes": ["__pycache__"],
+        "env_vars": {"OMP_NUM_THREADS": "1"},
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# Storage: one folder per run, at a path or fsspec URI
+# ----------------------------------------------------------------------------------------------
+class RunStore:
+    """The sweep's storage: ``<uri>/<run name>/`` holds each run folder, as ``out/`` does."""
+
+    def __init__(self, uri: str | Path) -> None:
+        self.uri = str(uri)
+        self.fs, self.root = fsspec.core.url_to_fs(self.uri)
+
+    def __reduce__(self):  # a task gets the URI and opens the filesystem itself
+        return (RunStore, (self.uri,))
+
+    def where(self, name: str) -> str:
+        return posixpath.join(self.uri, name)
+
+    def is_folder(self, path: Path) -> bool:
+        """The storage is this local folder (then nothing needs copying to or from it)."""
+        protocols = self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
+        return "file" in protocols and Path(self.root).resolve() == Path(path).resolve()
+
+    def files(self, name: str) -> list[str]:
+        """The paths, relative to the run folder, of the files the run has in storage."""
+        folder = posixpath.join(self.root, name)
+        if not self.fs.isdir(folder):
+            return []
+        found = self.fs.find(folder)
+        prefix = self.fs._strip_protocol(folder).rstrip("/") + "/"  # noqa: SLF001
+        return sorted(p[len(prefix) :] for p in found if not p.endswith(PARTIAL))
+
+    def download(self, name: str, dest: Path) -> None:
+        """Copy the run's folder from storage into ``dest`` (created; files overwritten)."""
+        dest.mkdir(parents=True, exist_ok=True)
+        for rel in self.files(name):
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            self.fs.get_file(posixpath.join(self.root, name, rel), str(dest / rel))
+
+    def upload(self, src: Path, name: str, rel_paths: list[str]) -> None:
+        """Copy files of ``src`` to the run's folder, in order, each one whole or not at all."""
+        for rel in rel_paths:
+            remote = posixpath.join(self.root, name, rel)
+            self.fs.makedirs(posixpath.dirname(remote), exist_ok=True)
+            self.fs.put_file(str(src / rel), remote + PARTIAL)
+            self.fs.mv(remote + PARTIAL, remote)
+
+    def pull(self, sweep: Sweep) -> None:
+        """Copy every run folder from storage into ``out/`` (nothing to do when storage is out)."""
+        if self.is_folder(sweep.out):
+            return
+        for plan in sweep.runs:
+            self.download(plan.name, plan.run_dir)
+
+
+def _stamp(path: Path) -> tuple[int, int] | None:
+    """Identifies one version of a file written atomically (a new inode each time)."""
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        return None
+    return (info.st_ino, info.st_mtime_ns)
+
+
+class FolderSync:
+    """Copies a training run's folder to storage after each new checkpoint, and when it ends.
+
+    ``train`` writes ``checkpoint.pt`` and then ``buffer.pt`` at an episode end, each atomically,
+    while the CSVs only grow (a resume truncates them to the checkpoint's step). So a copy of the
+    folder is one consistent state when neither file changed while it was taken and the buffer
+    is not older than the checkpoint. The copy goes to storage with ``checkpoint.pt`` last.
+    """
+
+    def __init__(self, store: RunStore, name: str, run_dir: Path, save_buffer: bool) -> None:
+        self.store, self.name, self.run_dir = store, name, run_dir
+        self.save_buffer = save_buffer
+        self.staging = run_dir.parent / f"{name}.staging"
+        self.sent: dict[str, tuple[int, int]] = {}  # file -> (size, mtime) last uploaded
+        self.sent_checkpoint = _stamp(run_dir / CHECKPOINT)
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="folder-sync", daemon=True)
+
+    def __enter__(self) -> FolderSync:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        self._thread.join()
+        while not self.push():  # the run has ended: nothing changes the folder any more
+            pass
+
+    def _watch(self) -> None:
+        while not self._done.wait(1.0):
+            if _stamp(self.run_dir / CHECKPOINT) != self.sent_checkpoint:
+                self.push()
+
+    def _checkpoint_pair(self) -> tuple | None:
+        """The stamps of checkpoint.pt and buffer.pt, None while train is between the two."""
+        checkpoint, buffer = _stamp(self.run_dir / CHECKPOINT), _stamp(self.run_dir / BUFFER)
+        if self.save_buffer and checkpoint is not None:
+            if buffer is None or buffer[1] < checkpoint[1]:
+                return None
+        return (checkpoint, buffer)
+
+    def _stage(self) -> tuple | None:
+        """Copy the folder to ``staging``; the checkpoint pair's stamps, or None to try again."""
+        before = self._checkpoint_pair()
+        if before is None:
+            return None
+        shutil.rmtree(self.staging, ignore_errors=True)
+        shutil.copytree(self.run_dir, self.staging)
+        return before if self._checkpoint_pair() == before else None
+
+    def push(self) -> bool:
+        """Send the folder's changed files to storage; False if train wrote during the copy."""
+        pair = self._stage()
+        if pair is None:
+            return False
+        changed = []
+        for path in sorted(p for p in self.staging.rglob("*") if p.is_file()):
+            rel = path.relative_to(self.staging).as_posix()
+            info = path.stat()
+            if self.sent.get(rel) != (info.st_size, info.st_mtime_ns):
+                changed.append(rel)
+                self.sent[rel] = (info.st_size, info.st_mtime_ns)
+        last = [rel for rel in (BUFFER, CHECKPOINT) if rel in changed]
+        self.store.upload(self.staging, self.name, [r for r in changed if r not in last] + last)
+        self.sent_checkpoint = pair[0]
+        return True
+
+
+# ----------------------------------------------------------------------------------------------
+# The task and its controller
+# ----------------------------------------------------------------------------------------------
+class SweepControl:
+    """A Ray actor beside the driver: the stop level the tasks poll."""
+
+    def __init__(self) -> None:
+        self.stop_level = 0
+
+    def set_level(self, level: int) -> None:
+        self.stop_level = level
+
+    def level(self) -> int:
+        return self.stop_level
+
+
+def _this_worker() -> str:
+    ray = import_ray()
+    node = ray.get_runtime_context().get_node_id()
+    return f"node {ray.util.get_node_ip_address()} ({node[:8]}), pid {os.getpid()}"
+
+
+def train_on_worker(
+    name: str, config: TrainConfig, command: list[str], store: RunStore, driver: dict, control
+) -> RunOutcome:
+    """One run inside a Ray task: check versions, fetch the folder, train it, send it back."""
+    ray = import_ray()
+    where = _this_worker()
+    check_versions(driver, f"The worker at {where}")
+
+    def stop_level() -> int:
+        return ray.get(control.level.remote())
+
+    if stop_level():
+        return RunOutcome(name, "not started", node=where)
+    with tempfile.TemporaryDirectory(prefix="minisac-run-") as scratch:
+        run_dir = Path(scratch) / name
+        store.download(name, run_dir)
+        local = dataclasses.replace(config, out=str(run_dir))
+        state = run_state(RunPlan(name, {}, config.seed, local))  # what storage holds now
+        if state == "done":
+            return RunOutcome(name, "skipped", node=where)
+        with FolderSync(store, name, run_dir, config.save_buffer):
+            outcome = execute_run(local, state, command, stop_level)
+    if outcome.error:
+        outcome.error = outcome.error.replace(str(run_dir), store.where(name))
+    outcome.node = where
+    return outcome
+
+
+def describe_failure(err: Exception) -> str:
+    """Ray's reason for a task that did not return, first line only."""
+    ray = import_ray()
+    cause = getattr(err, "cause", None)
+    if isinstance(err, ray.exceptions.RayTaskError) and cause is not None:
+        return f"{type(cause).__name__}: {cause}"
+    first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    lost = (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)
+    if isinstance(err, lost):
+        return f"worker died ({MAX_RETRIES} retries used up): {type(err).__name__}: {first}"
+    return f"Ray task failed: {type(err).__name__}: {first}"
+
+
+class RayBackend:
+    """One Ray task per run (``num_cpus=1``) on ``ray.init(address=...)`` (None: a local Ray)."""
+
+    def __init__(
+        self, pending: list[tuple[RunPlan, str]], address: str | None, store: RunStore, command
+    ) -> None:
+        self.ray = ray = import_ray()
+        self.started_here = not ray.is_initialized()
+        driver = versions()  # taken with the code that ray.init ships
+        if self.started_here:  # a job-level runtime_env (py_modules cannot be given per task)
+            ray.init(address=address, runtime_env=runtime_env(), log_to_driver=False)
+        here = ray.get_runtime_context().get_node_id()
+        near_driver = ray.util.scheduling_strategies.NodeAffinitySchedulingStrategy(here, soft=True)
+        control = ray.remote(SweepControl).options(num_cpus=0, scheduling_strategy=near_driver)
+        self.control = control.remote()
+        task = ray.remote(train_on_worker).options(
+            num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False
+        )
+        self.running = {
+            task.remote(plan.name, plan.config, command, store, driver, self.control): plan.name
+            for plan, _ in pending
+        }
+
+    def busy(self) -> bool:
+        return bool(self.running)
+
+    def poll(self, timeout: float) -> list[RunOutcome]:
+        ready, _ = self.ray.wait(list(self.running), num_returns=1, timeout=timeout)
+        return [self._outcome(ref, self.running.pop(ref)) for ref in ready]
+
+    def _outcome(self, ref, name: str) -> RunOutcome:
+        try:
+            return self.ray.get(ref)
+        except Exception as err:  # noqa: BLE001  (the task's worker died or it raised)
+            return RunOutcome(name, "failed", error=describe_failure(err))
+
+    def request_stop(self, level: int) -> None:
+        self.control.set_level.remote(max(level, STOP_AT_EPISODE_END))
+
+    def close(self, now: bool = False) -> None:
+        if now:
+            for ref in self.running:
+                self.ray.cancel(ref, force=True)
+        if self.started_here:
+            self.ray.shutdown()
+
+
+def check_arrival(sweep: Sweep, store: RunStore, outcomes: list[RunOutcome]) -> list[RunOutcome]:
+    """Copy storage into out/, and fail each finished run whose results did not arrive there."""
+    store.pull(sweep)
+    plans = {plan.name: plan for plan in sweep.runs}
+    checked = []
+    for outcome in outcomes:
+        last = last_eval_step(plans[outcome.name].run_dir)
+        if outcome.status == "finished" and (last is None or last < sweep.steps):
+            outcome = RunOutcome(
+                outcome.name,
+                "failed",
+                outcome.seconds,
+                error=f"it finished on {outcome.node}, but its results are not in "
+                f"{plans[outcome.name].run_dir}: the storage {store.uri} is a folder this "
+                f"machine does not share with that node. Pass --storage with a URI every node "
+                f"reaches (s3://..., gs://..., a shared mount).",
+                node=outcome.node,
+            )
+        checked.append(outcome)
+    return checked

@@ -1,0 +1,108 @@
+"""Helpers for the tests that run `minisac sweep` as a command and interrupt it."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+# Small Pendulum runs with an exact resume (save_buffer): four episodes of 200 steps each.
+STEPS = 800
+BASE = {
+    "learning_starts": 200,
+    "eval_every": 400,
+    "eval_episodes": 1,
+    "checkpoint_every": 200,
+    "hidden": [32, 32],
+    "batch_size": 32,
+    "buffer_size": 1000,
+    "save_buffer": True,
+}
+
+
+def write_spec(path: Path, out: Path, seeds: list[int], grid: dict) -> Path:
+    """A TOML sweep spec of small Pendulum runs writing to ``out``."""
+    lines = [
+        'name = "stop"',
+        'env = "Pendulum-v1"',
+        f"steps = {STEPS}",
+        f"seeds = {json.dumps(seeds)}",
+        f"out = {json.dumps(str(out))}",
+        "[base]",
+        *(f"{k} = {json.dumps(v)}" for k, v in BASE.items()),
+        "[grid]",
+        *(f"{k} = {json.dumps(v)}" for k, v in grid.items()),
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def environment() -> dict:
+    return {**os.environ, "OMP_NUM_THREADS": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+def start_sweep(spec: Path, log: Path, *options: str) -> subprocess.Popen:
+    """`python -m minisac sweep SPEC OPTIONS` in a session of its own, as a terminal runs it;
+    its cwd is the spec's folder (not the repository, so Ray ships minisac with the job)."""
+    command = [sys.executable, "-m", "minisac", "sweep", str(spec), *options]
+    with log.open("a") as out:
+        return subprocess.Popen(
+            command,
+            cwd=spec.parent,
+            env=environment(),
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+
+def run_sweep_command(spec: Path, log: Path, *options: str, timeout: float = 600) -> int:
+    """Run the sweep to its end; its exit status."""
+    process = start_sweep(spec, log, *options)
+    return process.wait(timeout=timeout)
+
+
+def press_ctrl_c(process: subprocess.Popen, timeout: float = 300) -> tuple[int, float]:
+    """SIGINT to the sweep's process group, as Ctrl-C in its terminal; (exit status, delay)."""
+    t0 = time.monotonic()
+    os.killpg(process.pid, signal.SIGINT)
+    status = process.wait(timeout=timeout)
+    return status, time.monotonic() - t0
+
+
+def wait_for(condition, what: str, timeout: float = 300, poll: float = 0.2):
+    """Poll ``condition()`` until it is truthy (its value) or fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def progress_without_time(run_dir: Path) -> list[dict]:
+    """progress.csv's rows without the wall-clock column, the only one allowed to differ."""
+    with (run_dir / "progress.csv").open() as f:
+        return [{k: v for k, v in row.items() if k != "time_s"} for row in csv.DictReader(f)]
+
+
+def last_eval_step(run_dir: Path) -> int:
+    path = run_dir / "eval.csv"
+    if not path.exists():
+        return 0
+    with path.open() as f:
+        steps = [int(row["step"]) for row in csv.DictReader(f)]
+    return steps[-1] if steps else 0
+
+
+def resume_lines(run_dir: Path) -> list[str]:
+    path = run_dir / "COMMAND.txt"
+    if not path.exists():
+        return []
+    return [line for line in path.read_text().splitlines() if line.startswith("resumed at step")]

@@ -1,0 +1,89 @@
+"""Stopping a sweep: Ctrl-C on the local backend, and the Ray backend's parts that need no Ray
+(storage, version checks). The Ray backend itself is tested on a real cluster in
+test_sweep_ray.py."""
+
+import dataclasses
+import shutil
+import signal
+
+import pytest
+import torch
+from sweep_support import (
+    STEPS,
+    last_eval_step,
+    press_ctrl_c,
+    progress_without_time,
+    run_sweep_command,
+    start_sweep,
+    wait_for,
+    write_spec,
+)
+
+from minisac.sweep import StopWatcher, load_spec
+from minisac.sweep_ray import FolderSync, RunStore, VersionMismatch, check_versions, versions
+from minisac.train import train
+
+torch.set_num_threads(1)
+
+
+def test_ctrl_c_checkpoints_the_running_run_and_starts_no_new_one(tmp_path):
+    spec = write_spec(tmp_path / "seeds.toml", tmp_path / "out", [0, 1, 2], {"alpha": ["auto"]})
+    sweep = load_spec(spec)
+    log = tmp_path / "sweep.log"
+    process = start_sweep(spec, log, "--workers", "1")
+    first = sweep.runs[0].run_dir
+    wait_for(lambda: (first / "checkpoint.pt").exists(), "the first run's first checkpoint")
+    status, delay = press_ctrl_c(process)
+    print(f"local backend: Ctrl-C to exit {delay:.1f} s")
+    assert status == 130, log.read_text()
+    assert last_eval_step(first) < STEPS
+    assert (first / "checkpoint.pt").exists() and (first / "buffer.pt").exists()
+    started = sorted(p.name for p in (tmp_path / "out").iterdir() if p.is_dir())
+    assert started == [sweep.runs[0].name], "a queued run started after Ctrl-C"
+    assert "not started (the sweep was stopped)" in log.read_text()
+
+    assert run_sweep_command(spec, log, "--workers", "1") == 0, log.read_text()
+    assert "resumed at step" in (first / "COMMAND.txt").read_text()
+    for plan in sweep.runs:  # each run exactly as if never interrupted
+        reference = tmp_path / "reference" / plan.name
+        train(dataclasses.replace(plan.config, out=str(reference)))
+        assert progress_without_time(plan.run_dir) == progress_without_time(reference)
+
+
+def test_stop_watcher_passes_each_level_on_as_one_sigint():
+    received = []
+    level = [0]
+    with StopWatcher(lambda: level[0]):
+        previous = signal.signal(signal.SIGINT, lambda *_: received.append(len(received) + 1))
+        level[0] = 2
+        wait_for(lambda: len(received) == 2, "two simulated SIGINTs", timeout=10)
+        signal.signal(signal.SIGINT, previous)
+    assert received == [1, 2]
+
+
+def test_a_worker_with_other_versions_is_refused_with_a_message():
+    driver = {**versions(), "torch": "1.0.0"}
+    with pytest.raises(VersionMismatch) as info:
+        check_versions(driver, "The worker at node 10.0.0.7")
+    message = str(info.value)
+    assert "The worker at node 10.0.0.7 runs other versions than the driver" in message
+    assert "torch 1.0.0 on the driver" in message and "requirements-ray.lock" in message
+    check_versions(versions())  # the same versions pass
+
+
+def test_storage_holds_ordinary_run_folders_at_any_fsspec_uri(tmp_path):
+    spec = write_spec(tmp_path / "s.toml", tmp_path / "out", [0], {"alpha": [0.2]})
+    plan = load_spec(spec).runs[0]
+    train(plan.config, stop_after=200)  # a checkpoint and a buffer at step 200
+    store = RunStore((tmp_path / "storage").as_uri())
+    with FolderSync(store, plan.name, plan.run_dir, save_buffer=True):
+        pass  # leaving it sends the folder
+    assert store.files(plan.name) == sorted(
+        p.relative_to(plan.run_dir).as_posix() for p in plan.run_dir.rglob("*") if p.is_file()
+    )
+    shutil.rmtree(plan.run_dir)
+    store.pull(load_spec(spec))  # storage back into out/
+    assert (plan.run_dir / "checkpoint.pt").exists() and (plan.run_dir / "buffer.pt").exists()
+    assert train(plan.config, resume=True)["status"] == "finished"
+    assert RunStore(tmp_path / "out").is_folder(tmp_path / "out")
+    assert not store.is_folder(tmp_path / "out")
