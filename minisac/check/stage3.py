@@ -449,6 +449,18 @@ _WHAT_DIFFERS = {
 }
 
 
+# torch errors raised inside the student's update, by what the order of its steps did wrong.
+_TORCH_ERRORS = {
+    "backward through the graph a second time": "a loss backpropagated through the actor's "
+    "graph after the actor's backward() had freed it. The temperature loss must not reach the "
+    "actor: detach log π(ã|s) in it (minisac.losses.temperature_loss does)",
+    "modified by an inplace operation": "a loss was built from weights that an optimiser step "
+    "then changed in place before its backward(): e.g. the actor's Q(s, ã) computed before "
+    "critic_optimizer.step(). Keep the order: critic loss, backward, step; only THEN draw ã "
+    "and compute the actor's loss on the updated critic",
+}
+
+
 def check_sac_update(fn: Callable, seed: int = 0) -> None:
     """``fn(actor, critic, critic_target, log_alpha, actor_optimizer, critic_optimizer,
     alpha_optimizer, batch, gamma, tau, target_entropy) -> dict of the three losses``.
@@ -473,13 +485,10 @@ def check_sac_update(fn: Callable, seed: int = 0) -> None:
         try:
             return call_student(fn, *args, exercise=name)
         except CheckFailed as err:
-            if "backward through the graph a second time" not in str(err):
+            cause = next((c for error, c in _TORCH_ERRORS.items() if error in str(err)), None)
+            if cause is None:
                 raise
-            raise CheckFailed(
-                f"{err}\nLikely mistake: a loss backpropagated through the actor's graph after "
-                "the actor's backward() had freed it. The temperature loss must not reach the "
-                "actor: detach log π(ã|s) in it (minisac.losses.temperature_loss does)."
-            ) from None
+            raise CheckFailed(f"{err}\nLikely mistake: {cause}.") from None
 
     out, agent = _run_sac(student, seed, alpha, batch, numbers, hooks=True)
     got = {**_losses_of(name, out), **agent.state()}

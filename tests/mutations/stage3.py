@@ -85,6 +85,26 @@ def _sac(
     return {"q_loss": q_loss, "actor_loss": pi_loss, "alpha_loss": alpha_loss}
 
 
+def _sac_actor_loss_first(
+    actor, critic, critic_target, log_alpha, actor_opt, critic_opt, alpha_opt, batch, *numbers
+):
+    """The actor's Q(s, ã) built before the critic step changes the critic's weights."""
+    obs = batch["obs"]
+    with torch.no_grad():
+        actor(batch["next_obs"]).rsample_with_log_prob()
+    action, log_prob = actor(obs).rsample_with_log_prob()
+    with frozen(critic):
+        q_new = critic(obs, action)
+    q_loss = 0.5 * ((critic(obs, batch["action"]) - batch["reward"]) ** 2).mean(1).sum()
+    critic_opt.zero_grad()
+    q_loss.backward()
+    critic_opt.step()
+    pi_loss = (log_alpha.detach().exp() * log_prob - q_new.min(0).values).mean()
+    actor_opt.zero_grad()
+    pi_loss.backward()  # the critic's weights it needs were changed in place by the step
+    return {"q_loss": q_loss, "actor_loss": pi_loss, "alpha_loss": pi_loss}
+
+
 def _sac_with(**switches):
     def update(*args):
         return _sac(*args, **switches)
@@ -113,6 +133,9 @@ SAC_UPDATE = Suite(
         "τ reversed": Bug(_sac_with(polyak="reversed"), "τ is reversed"),
         "no Polyak": Bug(_sac_with(polyak="none"), "never updated"),
         "nothing zeroed": Bug(_sac_with(zero=False), "no gradient is zeroed"),
+        "actor's Q before the critic step": Bug(
+            _sac_actor_loss_first, "computed before critic_optimizer.step\\(\\)"
+        ),
         "target with gradients": Bug(
             _sac_with(target_with_grad=True),
             "the CRITIC loss sent a gradient into the actor",
