@@ -376,6 +376,12 @@ def test_entropy_quadrature_matches_monte_carlo():
 NOTEBOOK = "01_gaussian_policies_exercises.ipynb"
 
 
+def test_every_exercise_states_its_contract():
+    assert set(checks.STUB_DOCSTRINGS) == {
+        check.__name__.removeprefix("check_") for check, _ in REFERENCES
+    }
+
+
 def test_stage1_solution_passes_and_stub_fails():
     expected_ids = {
         "gaussian_log_prob",

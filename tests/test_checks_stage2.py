@@ -350,3 +350,7 @@ EXERCISES = {
 
 def test_solution_notebook_passes_every_check_and_stub_fails_each():
     assert_solution_passes_and_stub_fails(SOLUTION, EXERCISES)
+
+
+def test_every_exercise_states_its_contract():
+    assert set(checks.STUB_DOCSTRINGS) == EXERCISES
