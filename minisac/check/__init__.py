@@ -281,3 +281,6 @@ def unchanged(exercise: str, before: Mapping[str, np.ndarray], now: Mapping[str,
 def passed(exercise: str, detail: str = "") -> None:
     """Print the one-line success message of a check."""
     print(f"✅ {exercise}: correct{' — ' + detail if detail else ''}.")
+
+
+from minisac.check import display as _display  # noqa: E402, F401  (IPython: a failing check shows its message)
