@@ -279,7 +279,7 @@ off_batch = pg.sample_episodes(mdp, behaviour, start, 100_000, HORIZON, np.rando
 off_returns = (off_batch.rewards * mdp.gamma ** np.arange(HORIZON)).sum(axis=1)
 
 print(" lambda  max KL   J(target)  IS estimate ± std err   E[w^2]  effective fraction")
-second_moments = []
+second_moments, std_errs = [], []
 for lam in [0.0, 0.5, 1.0, 2.0]:
     target = pg.softmax_policy(theta + lam * direction)
     w = pg.importance_weights(off_batch, target, behaviour)
@@ -288,15 +288,17 @@ for lam in [0.0, 0.5, 1.0, 2.0]:
     J_target = pg.objective(mdp, target, start)
     m2 = pg.importance_second_moment(mdp, target, behaviour, start, HORIZON)
     second_moments.append(m2)
-    assert abs(est.mean() - J_target) < 4.5 * std_err + 1e-12  # unbiased
+    std_errs.append(std_err)
+    assert abs(est.mean() - J_target) < std_err + 1e-12  # unbiased: within one standard error
     print(
         f"{lam:6.1f}  {pg.max_kl(behaviour, target):6.3f}   {J_target:7.4f}"
         f"   {est.mean():7.3f} ± {std_err:.3f}      {m2:7.2f}   {1 / m2:.3f}"
     )
 assert np.all(np.diff(second_moments) > 0) and np.isclose(second_moments[0], 1.0)
+assert np.all(np.diff(std_errs) > 0)
 
 # %% [markdown]
-# (The sampled column agrees with the exact $J$ of the target within its standard error, and its
+# (The sampled column agrees with the exact $J$ of the target within one standard error, and the
 # standard error grows as the target moves away.) The horizon makes it worse: the per-step
 # ratios multiply, so for a fixed per-step mismatch $\mathbb{E}[w^2]$ grows **exponentially**
 # with the number of steps. Below, the same per-state policies on layered MDPs of 1 to 8 layers.
@@ -411,13 +413,18 @@ for scale in np.logspace(-2, 1, 600):
 kl, d_shift, predicted, actual, bound = np.array(rows).T
 wrong_sign = np.sign(predicted) != np.sign(actual)
 print("max KL       policies  largest visitation shift (TV)  largest |L - J|  wrong sign")
+bin_shift, bin_error = [], []
 for lo, hi in [(0, 0.01), (0.01, 0.1), (0.1, 1), (1, np.inf)]:
     sel = (kl >= lo) & (kl < hi)
+    bin_shift.append(d_shift[sel].max())
+    bin_error.append(np.abs(predicted - actual)[sel].max())
     print(
         f"[{lo:g}, {hi:g})".ljust(12)
         + f"{sel.sum():9d}  {d_shift[sel].max():29.3f}  {np.abs(predicted - actual)[sel].max():15.3f}"
         + f"  {wrong_sign[sel].sum():10d}"
     )
+# The further from pi, the larger the visitation shift and the surrogate's error.
+assert np.all(np.diff(bin_shift) > 0) and np.all(np.diff(bin_error) > 0)
 near, far = kl < 0.1, kl >= 1
 worst_far = np.argmax(np.where(far & wrong_sign, predicted - actual, -np.inf))
 print(
