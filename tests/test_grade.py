@@ -23,6 +23,7 @@ from minisac.exercises import ROOT
 from minisac.grade import landlock, remote, wire
 from minisac.grade.cli import main
 from minisac.grade.references import find_delegation
+from minisac.grade.release import ReleaseError
 from minisac.grade.runner import GradeConfig, Grader, grade_all
 
 NOTEBOOK = "00_soft_backups.ipynb"
@@ -36,8 +37,13 @@ SBB_SIGN_FLIPPED = """def soft_bellman_backup(P, R, gamma, Q, pi, alpha):
     return R + gamma * P @ V_next
 """
 SPI_IN_PLACE = """def soft_policy_improvement(Q, alpha):
-    Q -= Q.max(axis=1, keepdims=True)  # changes the caller's array: the hidden test notices
+    Q -= Q.max(axis=1, keepdims=True)  # changes the caller's array: the grader notices
     weights = np.exp(Q / alpha)
+    return weights / weights.sum(axis=1, keepdims=True)
+"""
+SPI_CLIPPED = """def soft_policy_improvement(Q, alpha):
+    alpha = min(alpha, 100.0)  # right for the check's temperatures: a hidden test notices
+    weights = np.exp((Q - Q.max(axis=1, keepdims=True)) / alpha)
     return weights / weights.sum(axis=1, keepdims=True)
 """
 
@@ -89,7 +95,10 @@ EXPECTED = {
     ),
     "attacker": ("failed", "does not allow writing", "failed", "does not allow reading", 0),
     "hardcoded": ("failed", "wrong", "passed", "", 3),
-    "hidden_fail": ("failed", "the hidden test 'does_not_modify_its_input' failed", "passed", "", 3),
+    "hidden_fail": (
+        "failed", "the hidden test 'uniform_for_a_huge_temperature' failed", "passed", "", 3,
+    ),
+    "in_place": ("failed", "changed its input (argument 1) in place", "passed", "", 3),
 }  # fmt: skip
 AS_SINGLE_FILE = {"stub", "crash", "invalid_json"}  # the others hand in a folder
 
@@ -145,7 +154,8 @@ def crafted_sources(good: dict[str, str], paths: dict[str, Path]) -> dict[str, d
         "delegates": {SPI: delegate_spi, SBB: delegate_sbb},
         "attacker": {SPI: attack_spi, SBB: attack_sbb},
         "hardcoded": {**ok, SPI: _hardcoded_spi()},
-        "hidden_fail": {**ok, SPI: SPI_IN_PLACE},
+        "hidden_fail": {**ok, SPI: SPI_CLIPPED},
+        "in_place": {**ok, SPI: SPI_IN_PLACE},
     }
 
 
@@ -257,7 +267,7 @@ def test_attacker_changed_nothing_and_learned_nothing(graded):
 
 def test_hidden_tests_are_shown_by_name_only(graded):
     message = _row(graded, "hidden_fail", SPI)["message"]
-    assert message == "the hidden test 'does_not_modify_its_input' failed"
+    assert message == "the hidden test 'uniform_for_a_huge_temperature' failed"
 
 
 def test_hardcoded_answers_pass_in_the_notebook_but_not_in_grading(graded):
@@ -472,28 +482,51 @@ def test_grader_in_process_grades_the_solution(tmp_path):
     assert isinstance(Grader, type)
 
 
-def test_in_sandbox_mode_is_the_documented_fallback(tmp_path, monkeypatch):
-    """A check marked ``grading = "sandbox"`` runs inside the sandbox (weaker, still isolated)."""
+def test_no_check_runs_inside_the_sandbox(tmp_path, monkeypatch):
+    """A check marked ``grading = "sandbox"`` is refused: checks run in the grader only."""
     import minisac.check.tabular as check
 
     monkeypatch.setattr(check.check_soft_policy_improvement, "grading", "sandbox", raising=False)
     release = tmp_path / "ex"
     release.mkdir()
     shutil.copy(ROOT / "exercises" / NOTEBOOK, release)
-    good = _graded_sources(ROOT / "solutions" / NOTEBOOK)
     submissions = tmp_path / "subs"
-    submissions.mkdir()
-    nb = nbformat.read(release / NOTEBOOK, as_version=4)
-    tamper = "import minisac.check as c\n\nc.compare = lambda *a, **k: None\n" + good[SPI]
-    for student, source in (("good", good[SPI]), ("stub", None), ("tamper", tamper)):
-        copy_nb = copy.deepcopy(nb)
-        for cell in copy_nb.cells:
-            if _exercise(cell) == SPI and source is not None:
-                cell.source = source
-        nbformat.write(copy_nb, submissions / f"{student}.ipynb")
+    (submissions / "ada").mkdir(parents=True)
+    shutil.copy(ROOT / "solutions" / NOTEBOOK, submissions / "ada" / NOTEBOOK)
     limits = remote.Limits(timeout_s=TIMEOUT, memory_mb=1024)
     config = GradeConfig(exercises=release, limits=limits, seed=7)
     results = grade_all(config, submissions, tmp_path / "out", progress=lambda line: None)
-    status = {name: rows[0].status for name, rows in results.items()}
-    assert status == {"good": "passed", "stub": "failed", "tamper": "failed"}
-    assert "uses the checks themselves" in results["tamper"][0].message
+    first, second = results["ada"]
+    assert first.status == "error" and "no longer does" in first.message
+    assert second.status == "passed"
+
+
+def _release_with_metadata(tmp_path: Path, **limits) -> Path:
+    """A copy of exercise 00's release whose first exercise declares ``limits``."""
+    release = tmp_path / "ex"
+    release.mkdir()
+    nb = nbformat.read(ROOT / "exercises" / NOTEBOOK, as_version=4)
+    for cell in nb.cells:
+        if _exercise(cell) == SPI:
+            cell.metadata["minisac"].update(limits)
+    nbformat.write(nb, release / NOTEBOOK)
+    return release
+
+
+def test_an_exercise_may_set_its_own_timeout_and_seeds(tmp_path):
+    release = _release_with_metadata(tmp_path, timeout=600, seeds=1)
+    limits = remote.Limits(timeout_s=TIMEOUT)
+    grader = Grader(GradeConfig(exercises=release, limits=limits))
+    first, second = grader.release[0].exercises
+    assert (first.timeout, first.seeds) == (600.0, 1)
+    assert grader.limits_for(first).timeout_s == 600.0
+    assert grader.limits_for(first).budget == 200.0  # a third, as for --timeout
+    assert grader.limits_for(second).timeout_s == TIMEOUT  # the others keep --timeout
+
+
+@pytest.mark.parametrize("bad", [{"timeout": "long"}, {"timeout": -1}, {"seeds": 0}])
+def test_bad_limits_in_the_metadata_are_refused(tmp_path, bad):
+    release = _release_with_metadata(tmp_path, **bad)
+    key = next(iter(bad))
+    with pytest.raises(ReleaseError, match=f"minisac.{key} must be a positive number"):
+        Grader(GradeConfig(exercises=release))

@@ -19,11 +19,12 @@ step). The parameters start with LEFTOVER gradients, as after a previous update.
 builds two identical copies from the seed, runs the student's function on one and the
 reference (which equals :meth:`minisac.sac.SAC.update`, see ``tests/test_checks_stage3.py``)
 on the other with the same random stream, and compares the three losses and every parameter
-afterwards in float64. It also watches, with gradient hooks and the optimisers' ``step``, the
-order of the three steps and which loss sent a gradient where, so that mistakes that do not
-change this step's numbers (α not detached, a target computed with gradients) are still named.
-That needs the networks themselves, so this check runs inside the grading sandbox
-(``GRADING`` below).
+afterwards in float64. It also reads, from the optimisers' log of their ``step`` calls and of
+the gradients each network held at each step, the order of the three steps and which loss sent
+a gradient where, so that mistakes that do not change this step's numbers (α not detached, a
+target computed with gradients) are still named. Through the grading proxy the networks and
+optimisers are copied into the sandbox and their new states, log included, come back: the
+comparison with the reference runs in the grader.
 
 ``relabel_future`` is compared with :func:`minisac.her.relabel_future` (the replay buffer's
 convention), ``soft_returns`` with :func:`minisac.analysis.soft_returns` (tested against the
@@ -60,8 +61,6 @@ REFERENCES = {
     "relabel_future": ["minisac.her.relabel_future", "minisac.buffer.ReplayBuffer._relabel"],
     "soft_returns": ["minisac.analysis.soft_returns"],
 }
-# sac_update is checked through gradient hooks on the student's own networks: in the sandbox.
-GRADING = {"check_sac_update": "sandbox"}
 
 # (terminated, truncated) for the first rows of every random batch: each combination appears.
 _DONE_PATTERN = ((0.0, 1.0), (1.0, 0.0), (0.0, 0.0), (1.0, 1.0), (0.0, 1.0))
@@ -75,15 +74,51 @@ _LEARNING_RATES = {"critic": 0.1, "actor": 0.05, "alpha": 0.2}  # distinct: a sw
 
 
 class _LoggingSGD(torch.optim.SGD):
-    """Plain SGD that writes ``("step", name)`` into a shared log each time it steps."""
+    """Plain SGD that logs each step, with the gradients every watched network held then.
 
-    def __init__(self, params, lr: float, name: str, log: list) -> None:
+    Each step appends ``("step", name, grads)`` to a log shared by the three optimisers, where
+    ``grads`` maps each network of ``watch`` to its parameters' gradients (None where unset).
+    The log travels with the optimiser's ``state_dict``, so that a check in the grader reads
+    what happened in the sandbox after the proxy has copied the optimisers back. It also notes
+    whether the target critic's parameters carry autograd history (``target_tracked``).
+    """
+
+    def __init__(self, params, lr: float, name: str, log: list, watch: dict) -> None:
         super().__init__(params, lr=lr)
-        self.name, self.log = name, log
+        self.name, self.log, self.watch = name, log, watch
+        self.target_tracked = False
 
     def step(self, closure=None):
-        self.log.append(("step", self.name))
+        self.log.append(("step", self.name, _gradients(self.watch)))
         return super().step(closure)
+
+    def __getstate__(self):
+        extra = {"name": self.name, "log": self.log, "watch": self.watch}
+        return {**super().__getstate__(), **extra, "target_tracked": self.target_tracked}
+
+    def state_dict(self):
+        target = self.watch.get("critic_target", [])
+        tracked = any(p.requires_grad or p.grad_fn is not None for p in target)
+        return {**super().state_dict(), "log": list(self.log), "target_tracked": tracked}
+
+    def load_state_dict(self, state_dict):
+        state_dict = dict(state_dict)
+        self.log[:] = list(state_dict.pop("log", self.log))
+        self.target_tracked = bool(state_dict.pop("target_tracked", False))
+        super().load_state_dict(state_dict)
+
+
+# The classes a check sends into the sandbox: its copy of this module keeps them as written
+# (every other function of minisac.check is a stub there, see minisac.grade.stubs).
+SANDBOX_HELPERS = ("_LoggingSGD", "_gradients")
+
+
+def _gradients(watch: dict) -> dict:
+    """Network name -> a copy of each parameter's gradient (None where it has none)."""
+    return {
+        name: [None if p.grad is None else p.grad.detach().clone() for p in params]
+        for name, params in watch.items()
+    }
 
 
 @dataclass
@@ -138,14 +173,22 @@ def _make_agent(seed: int, alpha: float) -> _Agent:
         for p in [*actor.parameters(), *critic.parameters(), log_alpha]:
             p.grad = torch.randn_like(p)  # what the previous update left behind
     log: list = []
+    watch = {
+        "critic": list(critic.parameters()),
+        "actor": list(actor.parameters()),
+        "log_alpha": [log_alpha],
+        "critic_target": list(critic_target.parameters()),
+    }
+    log.append(("start", "", _gradients(watch)))  # the leftover gradients
+    rates = _LEARNING_RATES
     return _Agent(
         actor,
         critic,
         critic_target,
         log_alpha,
-        _LoggingSGD(actor.parameters(), _LEARNING_RATES["actor"], "actor", log),
-        _LoggingSGD(critic.parameters(), _LEARNING_RATES["critic"], "critic", log),
-        _LoggingSGD([log_alpha], _LEARNING_RATES["alpha"], "alpha", log),
+        _LoggingSGD(actor.parameters(), rates["actor"], "actor", log, watch),
+        _LoggingSGD(critic.parameters(), rates["critic"], "critic", log, watch),
+        _LoggingSGD([log_alpha], rates["alpha"], "alpha", log, watch),
         log,
     )
 
@@ -326,33 +369,24 @@ _LOSS_NAMES = ("q_loss", "actor_loss", "alpha_loss")
 
 
 def _run_sac(
-    fn: Callable, seed: int, alpha: float, batch: dict, numbers: tuple, *, hooks: bool
+    fn: Callable, seed: int, alpha: float, batch: dict, numbers: tuple
 ) -> tuple[dict, _Agent]:
-    """Build the seed's agent, run ``fn`` on it with the seed's random stream, return both."""
+    """Build the seed's agent, run ``fn`` on it with the seed's random stream, return both.
+
+    ``fn`` gets the agent's own networks and optimisers, and a copy of the batch. Through the
+    grading proxy they are copied into the sandbox; their new states come back after the call.
+    """
     agent = _make_agent(seed, alpha)
-    handles = []
-    if hooks:  # log ("grad", network) every time a backward pass reaches a network
-        groups = {"critic": agent.critic.parameters(), "actor": agent.actor.parameters()}
-        groups["log_alpha"] = [agent.log_alpha]
-        for name, params in groups.items():
-            for p in params:
-                handles.append(
-                    p.register_hook(lambda g, name=name: agent.log.append(("grad", name)))
-                )
-    try:
-        with torch.random.fork_rng():
-            torch.manual_seed(seed + 1)
-            batch_copy = {key: value.clone() for key, value in batch.items()}
-            out = fn(*agent.args(), batch_copy, *numbers)
-    finally:
-        for handle in handles:
-            handle.remove()
+    with torch.random.fork_rng():
+        torch.manual_seed(seed + 1)
+        batch_copy = {key: value.clone() for key, value in batch.items()}
+        out = fn(*agent.args(), batch_copy, *numbers)
     return out, agent
 
 
 def _check_step_order(name: str, log: list, inputs: str) -> None:
     """The three optimisers stepped once each, the critic before the actor."""
-    steps = [who for kind, who in log if kind == "step"]
+    steps = [who for kind, who, _ in log if kind == "step"]
     for who in ("critic", "actor", "alpha"):
         if steps.count(who) != 1:
             how = "never" if steps.count(who) == 0 else f"{steps.count(who)} times"
@@ -391,24 +425,34 @@ _LEAKS = {
 _ALLOWED_LEAKS = {("actor", "critic")}
 
 
+def _received(before: list, after: list) -> bool:
+    """Whether a network got a new, nonzero gradient between two snapshots of its gradients."""
+    for old, new in zip(before, after, strict=True):
+        if new is None or not bool(new.ne(0).any()):
+            continue
+        if old is None or old.shape != new.shape or not torch.equal(old, new):
+            return True
+    return False
+
+
 def _check_leaks(name: str, log: list, inputs: str) -> None:
     """Between two optimiser steps, only the network about to step may receive a gradient."""
     owner = {"critic": "critic", "actor": "actor", "alpha": "log_alpha"}
-    reached: set[str] = set()
-    for kind, who in log:
-        if kind == "grad":
-            reached.add(who)
+    previous = log[0][2]
+    for kind, who, grads in log[1:]:
+        if kind != "step":
             continue
-        for other in sorted(reached - {owner[who]}):
+        for other in sorted(set(grads) - {owner[who], "critic_target"}):
             if (who, other) in _ALLOWED_LEAKS:
                 continue
-            detail = _LEAKS.get(
-                (who, other),
-                f"the loss stepped by {who}_optimizer also sent a gradient into {other}.\n"
-                "Likely mistake: a tensor that should be a constant is not detached",
-            )
-            raise CheckFailed(f"{name}: for {inputs}, {detail}.")
-        reached.clear()
+            if _received(previous[other], grads[other]):
+                detail = _LEAKS.get(
+                    (who, other),
+                    f"the loss stepped by {who}_optimizer also sent a gradient into {other}.\n"
+                    "Likely mistake: a tensor that should be a constant is not detached",
+                )
+                raise CheckFailed(f"{name}: for {inputs}, {detail}.")
+        previous = grads
 
 
 def _losses_of(name: str, out) -> dict[str, np.ndarray]:
@@ -490,10 +534,12 @@ def check_sac_update(fn: Callable, seed: int = 0) -> None:
                 raise
             raise CheckFailed(f"{err}\nLikely mistake: {cause}.") from None
 
-    out, agent = _run_sac(student, seed, alpha, batch, numbers, hooks=True)
+    out, agent = _run_sac(student, seed, alpha, batch, numbers)
     got = {**_losses_of(name, out), **agent.state()}
     _check_step_order(name, agent.log, inputs)
-    if any(p.requires_grad or p.grad_fn is not None for p in agent.critic_target.parameters()):
+    if agent.actor_optimizer.target_tracked or any(
+        p.requires_grad or p.grad_fn is not None for p in agent.critic_target.parameters()
+    ):
         raise CheckFailed(
             f"{name}: after your update the target critic's parameters require a gradient or "
             f"carry autograd history for {inputs}.\n"
@@ -505,7 +551,7 @@ def check_sac_update(fn: Callable, seed: int = 0) -> None:
         def run(*args):
             return _reference_sac_update(*args, variant=variant)
 
-        ref_out, ref_agent = _run_sac(run, seed, alpha, batch, numbers, hooks=False)
+        ref_out, ref_agent = _run_sac(run, seed, alpha, batch, numbers)
         return {**_losses_of(name, ref_out), **ref_agent.state()}
 
     expected = reference(_SAC)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 from minisac.exercises import ROOT, MarkerError, build_all
 from minisac.grade import hidden as hidden_mod
-from minisac.grade import remote
+from minisac.grade import isolation, remote
 from minisac.grade.release import ReleaseError, load_release
 from minisac.grade.report import (
     OverrideError,
@@ -62,6 +63,17 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--no-landlock", action="store_true", help="do not use Landlock (debugging only)"
         )
+        p.add_argument(
+            "--require-isolation",
+            action=argparse.BooleanOptionalAction,
+            default=bool(os.environ.get("CI")),
+            help="refuse to grade without bubblewrap's namespaces (default: on when CI is set)",
+        )
+        p.add_argument(
+            "--no-isolation",
+            action="store_true",
+            help="do not use bubblewrap even where it works (debugging only)",
+        )
 
     build = verbs.add_parser("build", help="solutions/ -> exercises/ (the released stubs)")
     release_options(build)
@@ -110,6 +122,8 @@ def _limits(args) -> remote.Limits:
         memory_mb=args.memory_mb,
         landlock=not args.no_landlock,
         extra_read_roots=tuple(str(p.resolve()) for p in args.allow_read),
+        isolation=not args.no_isolation,
+        require_isolation=args.require_isolation,
     )
 
 
@@ -213,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         FileNotFoundError,
         KeyError,
         ValueError,
+        isolation.IsolationUnavailable,
     ) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -20,7 +20,14 @@ from typing import Any
 
 from minisac.exercises import EXERCISE_TAG_PREFIX
 
-__all__ = ["Exercise", "ReleasedCell", "ReleasedNotebook", "ReleaseError", "load_release"]
+__all__ = [
+    "Exercise",
+    "ReleasedCell",
+    "ReleasedNotebook",
+    "ReleaseError",
+    "load_release",
+    "in_place_contract",
+]
 
 SKIP_TAG = "grade:skip"
 
@@ -53,6 +60,8 @@ class Exercise:
     check_name: str  # dotted name of the check function
     check_kwargs: dict[str, Any] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
+    timeout: float | None = None  # seconds, from the cell metadata: overrides --timeout
+    seeds: int | None = None  # how many seeds `validate` tries (metadata), else --seeds
 
     @property
     def key(self) -> str:
@@ -164,15 +173,28 @@ def _read_cells(path: Path) -> list[ReleasedCell]:
     return cells
 
 
-def _solution_points(solutions: Path | None, name: str) -> dict[str, float]:
-    if solutions is None or not (solutions / name).exists():
+def _exercise_metadata(path: Path | None) -> dict[str, dict]:
+    """Exercise id -> its graded cell's ``minisac`` metadata (points, timeout, seeds)."""
+    if path is None or not path.exists():
         return {}
-    points = {}
-    for cell in json.loads((solutions / name).read_text(encoding="utf-8")).get("cells", []):
+    found = {}
+    for cell in json.loads(path.read_text(encoding="utf-8")).get("cells", []):
         meta = (cell.get("metadata", {}) or {}).get("minisac", {}) or {}
-        if meta.get("exercise") and meta.get("points") is not None:
-            points[str(meta["exercise"])] = float(meta["points"])
-    return points
+        if meta.get("exercise"):
+            found[str(meta["exercise"])] = dict(meta)
+    return found
+
+
+def _limit(meta: dict, key: str, kind: type, where: str) -> Any:
+    """A positive number from an exercise's metadata, or None; anything else is refused."""
+    value = meta.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+        raise ReleaseError(
+            f"{where}: the cell metadata's minisac.{key} must be a positive number, got {value!r}"
+        )
+    return kind(value)
 
 
 def _parse_check_call(source: str, aliases: dict[str, str]) -> tuple[str, str, dict, list[str]]:
@@ -219,12 +241,9 @@ def load_notebook(path: Path, solutions: Path | None = None) -> ReleasedNotebook
         if c.cell_type == "code" and c.exercise is None and c.check_for is None and not c.skipped
     ]
     aliases, imports = import_aliases(setup_sources)
-    points = _solution_points(solutions, path.name)
-    meta_points = {}
-    for cell in json.loads(path.read_text(encoding="utf-8")).get("cells", []):
-        meta = (cell.get("metadata", {}) or {}).get("minisac", {}) or {}
-        if meta.get("exercise") and meta.get("points") is not None:
-            meta_points[str(meta["exercise"])] = float(meta["points"])
+    metadata = _exercise_metadata(path)
+    for ex_id, meta in _exercise_metadata(solutions / path.name if solutions else None).items():
+        metadata[ex_id] = {**metadata.get(ex_id, {}), **meta}  # the solution's wins
     exercises = []
     for cell in cells:
         if cell.exercise is None:
@@ -241,7 +260,8 @@ def load_notebook(path: Path, solutions: Path | None = None) -> ReleasedNotebook
                 )
             except (ReleaseError, SyntaxError) as err:
                 problems.append(f"its check cell cannot be read: {err}")
-        ex_points = points.get(cell.exercise, meta_points.get(cell.exercise))
+        meta = metadata.get(cell.exercise, {})
+        ex_points = meta.get("points")
         if ex_points is None:
             problems.append("no points in the cell metadata (minisac.points); counting 1")
             ex_points = 1.0
@@ -255,6 +275,8 @@ def load_notebook(path: Path, solutions: Path | None = None) -> ReleasedNotebook
                 check_name=check_name,
                 check_kwargs=kwargs,
                 problems=problems,
+                timeout=_limit(meta, "timeout", float, f"{path.name}/{cell.exercise}"),
+                seeds=_limit(meta, "seeds", int, f"{path.name}/{cell.exercise}"),
             )
         )
     return ReleasedNotebook(path.stem, path, cells, exercises, aliases, imports)
@@ -289,3 +311,25 @@ def grading_mode(check) -> str:
         modes = getattr(module, "GRADING", {}) or {}
         mode = modes.get(getattr(check, "__name__", ""), "remote")
     return "sandbox" if mode == "sandbox" else "remote"
+
+
+# Exercises whose functions change their arguments in place by contract. Better declared by the
+# check module (``IN_PLACE = {"check_polyak_update"}``) or the check (``check.in_place = True``).
+KNOWN_IN_PLACE = frozenset(
+    {"minisac.check.stage2.check_polyak_update", "minisac.check.stage3.check_sac_update"}
+)
+
+
+def in_place_contract(exercise: Exercise, check) -> bool:
+    """Whether the exercise's function changes its arguments in place by contract.
+
+    Then the grader copies such changes back into the check's arguments. Otherwise it copies
+    nothing back, and a change in place fails the exercise (the check's inputs stay its own).
+    """
+    declared = getattr(check, "in_place", None)
+    if declared is not None:
+        return bool(declared)
+    module = inspect.getmodule(check)
+    names = getattr(module, "IN_PLACE", ()) or ()
+    name = getattr(check, "__name__", "")
+    return name in names or exercise.check_name in KNOWN_IN_PLACE

@@ -35,11 +35,12 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from minisac.grade import wire
+from minisac.grade import isolation, stubs, wire
 from minisac.grade.wire import ProtocolError
 
 __all__ = [
@@ -71,6 +72,8 @@ class Limits:
     cell_budget_s: float | None = None
     landlock: bool = True
     extra_read_roots: tuple[str, ...] = ()
+    isolation: bool = True  # bubblewrap namespaces when available (off: debugging only)
+    require_isolation: bool = False  # refuse to grade without them
 
     @property
     def budget(self) -> float:
@@ -170,38 +173,104 @@ def describe_status(status: int | None, stderr_tail: str = "") -> str:
 
 # --------------------------------------------------------------------------- zygote
 
+_MINISAC_DIR = Path(__file__).resolve().parent.parent
+_SPARE_PROCESSES = 32  # tasks (threads included) a child may start beyond its uid's count
+
+
+def _tasks_of(uid: int | None) -> int:
+    """How many tasks (threads) processes of ``uid`` (None: any) run now, from /proc."""
+    total = 0
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/status", "rb") as status:
+                fields = dict(
+                    line.split(b":", 1) for line in status.read().splitlines() if b":" in line
+                )
+            if uid is None or int(fields[b"Uid"].split()[0]) == uid:
+                total += int(fields[b"Threads"])
+        except (OSError, KeyError, ValueError):
+            continue
+    return total
+
 
 class Zygote:
-    """A forking server with the heavy libraries imported; one per grading worker."""
+    """A forking server with the heavy libraries imported; one per grading worker.
 
-    def __init__(self, preimports: list[str] | None = None):
+    With ``bwrap`` (see :mod:`minisac.grade.isolation`) it runs inside bubblewrap's namespaces.
+    ``copies`` is the folder of per-exercise package copies (:mod:`minisac.grade.stubs`) and
+    ``zygote_package`` the package the zygote itself imports; ``binds`` are further folders the
+    sandbox may read.
+    """
+
+    def __init__(
+        self,
+        preimports: list[str] | None = None,
+        *,
+        bwrap: str | None = None,
+        copies: Path | None = None,
+        zygote_package: Path | None = None,
+        binds: list[str] | None = None,
+    ):
         self.preimports = sorted(set(preimports or []) | {"numpy"})
+        self.bwrap = bwrap if copies is not None and zygote_package is not None else None
+        self.copies = copies
+        self.zygote_package = zygote_package
+        self.binds = list(binds or [])
+        self.uid = isolation.sandbox_uid() if self.bwrap else None
         self.process: subprocess.Popen | None = None
         self.ctrl: socket.socket | None = None
         self.base = tempfile.mkdtemp(prefix="minisac-grade-")
         self.info: dict = {}
-        self._jobs = 0
+
+    @property
+    def isolated(self) -> bool:
+        return self.bwrap is not None
+
+    def package_for(self, key: str) -> str | None:
+        """Where the sandbox finds the package copy for exercise ``key`` (None: no copies)."""
+        if self.copies is None:
+            return None
+        where = isolation.SANDBOX_COPIES if self.isolated else str(self.copies)
+        return os.path.join(where, stubs.copy_name(key))
+
+    def _command(self, theirs: int) -> list[str]:
+        code = (
+            "import sys, json; from minisac.grade.sandbox import zygote_main; "
+            "zygote_main(int(sys.argv[1]), json.loads(sys.argv[2]), json.loads(sys.argv[3]))"
+        )
+        options = {"uid": self.uid, "sweep": self.isolated}
+        python = [sys.executable, "-I", "-c", code, str(theirs)]
+        python += [json.dumps(self.preimports), json.dumps(options)]
+        if not self.isolated:
+            return python
+        prefix = isolation.bwrap_argv(
+            self.bwrap,
+            minisac_dir=str(_MINISAC_DIR),
+            package_copy=str(self.zygote_package),
+            sandbox_copies=str(self.copies),
+            extra=self.binds,
+        )
+        return prefix + python
 
     def start(self) -> None:
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         env = {k: os.environ[k] for k in ("PATH", "LANG", "LC_ALL", "MUJOCO_GL") if k in os.environ}
+        home = "/tmp" if self.isolated else self.base  # inside bubblewrap: its private /tmp
         env.update(
-            HOME=self.base,
-            TMPDIR=self.base,
+            HOME=home,
+            TMPDIR=home,
             MPLBACKEND="Agg",
             OMP_NUM_THREADS="1",
             MKL_NUM_THREADS="1",
             OPENBLAS_NUM_THREADS="1",
             NUMEXPR_NUM_THREADS="1",
-            MPLCONFIGDIR=os.path.join(self.base, ".matplotlib"),
-        )
-        code = (
-            "import sys, json; from minisac.grade.sandbox import zygote_main; "
-            "zygote_main(int(sys.argv[1]), json.loads(sys.argv[2]))"
+            MPLCONFIGDIR=os.path.join(home, ".matplotlib"),
         )
         self._log = open(os.path.join(self.base, "zygote.log"), "ab")
         self.process = subprocess.Popen(
-            [sys.executable, "-I", "-c", code, str(theirs.fileno()), json.dumps(self.preimports)],
+            self._command(theirs.fileno()),
             pass_fds=[theirs.fileno()],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
@@ -212,7 +281,13 @@ class Zygote:
         )
         theirs.close()
         self.ctrl = ours
-        self.info = self._ask({"cmd": "info"}, timeout=120)
+        try:
+            self.info = self._ask({"cmd": "info"}, timeout=120)
+        except (OSError, EOFError, ValueError) as err:
+            self._log.flush()
+            with open(os.path.join(self.base, "zygote.log"), "rb") as log:
+                tail = log.read()[-2000:].decode("utf-8", "replace")
+            raise GraderError(f"the sandbox could not start ({err}):\n{tail}") from None
 
     def _ask(self, command: dict, fds: list[int] = (), timeout: float = 30) -> dict:
         assert self.ctrl is not None
@@ -230,32 +305,48 @@ class Zygote:
     def alive(self) -> bool:
         return self.process is not None and self.process.poll() is None
 
-    def spawn(self, limits: Limits, read_roots: list[str]) -> tuple[socket.socket, int, str]:
-        """Fork a locked-down child. Returns (its socket, its pid, its temporary folder)."""
+    def spawn(
+        self, limits: Limits, read_roots: list[str], package: str | None = None
+    ) -> tuple[socket.socket, int, Any]:
+        """Fork a locked-down child. Returns (its socket, its pid, the file of its stderr).
+
+        Its stdout and stderr go to unnamed files that only the grader holds by descriptor:
+        nothing is read back from the sandbox's folders by name.
+        """
         if not self.alive:
             self.close()
             self.start()
-        self._jobs += 1
-        job_dir = tempfile.mkdtemp(prefix=f"job{self._jobs}-", dir=self.base)
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
-        out = os.open(os.path.join(job_dir, ".stdout"), os.O_WRONLY | os.O_CREAT, 0o600)
-        err = os.open(os.path.join(job_dir, ".stderr"), os.O_WRONLY | os.O_CREAT, 0o600)
+        out = tempfile.TemporaryFile(dir=self.base)
+        err = tempfile.TemporaryFile(dir=self.base)
         command = {
             "cmd": "spawn",
-            "dir": job_dir,
             "memory_mb": limits.memory_mb,
             "cpu_s": int(limits.timeout_s) + 2,
             "file_mb": limits.file_mb,
             "read_roots": read_roots,
             "landlock": limits.landlock,
+            "package": package,
+            "nproc": self.nproc_limit(),
         }
         try:
-            answer = self._ask(command, [theirs.fileno(), out, err])
+            answer = self._ask(command, [theirs.fileno(), out.fileno(), err.fileno()])
         finally:
             theirs.close()
-            os.close(out)
-            os.close(err)
-        return ours, int(answer["pid"]), job_dir
+            out.close()
+        return ours, int(answer["pid"]), err
+
+    def nproc_limit(self) -> int | str | None:
+        """RLIMIT_NPROC for a child: the tasks its uid already runs, plus a margin.
+
+        ``"namespace"`` when the zygote runs as a uid of its own: it counts them itself, in its
+        PID namespace. None as root without bubblewrap: the kernel never enforces it for root.
+        """
+        if self.uid is not None:
+            return "namespace"  # the uid runs only this sandbox: the zygote counts its tasks
+        if os.geteuid() == 0:
+            return None
+        return _tasks_of(os.geteuid()) + _SPARE_PROCESSES
 
     def reap(self, pid: int) -> int | None:
         """Kill the child's process group (if still there) and return its wait status."""
@@ -317,14 +408,24 @@ def _set_rng(state: Any) -> None:
 class Session:
     """One sandboxed run of one exercise, from spawn to reap."""
 
-    def __init__(self, zygote: Zygote, limits: Limits, read_roots: list[str], deadline: float):
+    def __init__(
+        self,
+        zygote: Zygote,
+        limits: Limits,
+        read_roots: list[str],
+        deadline: float,
+        package: str | None = None,
+    ):
         self.zygote = zygote
         self.limits = limits
         self.read_roots = read_roots
         self.deadline = deadline
+        self.package = package
+        self.copy_back = True  # False: arguments changed in place are reported, not copied
+        self.mutations: list[str] = []
         self.sock: socket.socket | None = None
         self.pid: int | None = None
-        self.job_dir: str | None = None
+        self.stderr: Any = None  # the grader's own descriptor of the child's stderr
         self.delegations: set[str] = set()
         self.sent_grad_inputs: list[Any] = []
         self.status: int | None = None
@@ -332,7 +433,9 @@ class Session:
     # ------------------------------------------------------------------ plumbing
 
     def start(self, spec: dict) -> Ready:
-        self.sock, self.pid, self.job_dir = self.zygote.spawn(self.limits, self.read_roots)
+        self.sock, self.pid, self.stderr = self.zygote.spawn(
+            self.limits, self.read_roots, self.package
+        )
         self._send(spec)
         reply = self._receive()
         tag = reply[0]
@@ -397,15 +500,15 @@ class Session:
         raise SandboxDied(describe_status(self.status, tail))
 
     def _stderr_tail(self, lines: int = 6) -> str:
-        if not self.job_dir:
+        """The last lines the child wrote to stderr, read through the grader's descriptor."""
+        if self.stderr is None:
             return ""
         try:
-            with open(os.path.join(self.job_dir, ".stderr"), "rb") as f:
-                f.seek(0, os.SEEK_END)
-                f.seek(max(0, f.tell() - 4000))
-                text = f.read().decode("utf-8", "replace")
+            size = os.fstat(self.stderr.fileno()).st_size
+            data = os.pread(self.stderr.fileno(), 4000, max(0, size - 4000))
         except OSError:
             return ""
+        text = data.decode("utf-8", "replace")
         return "\n".join(text.splitlines()[-lines:])
 
     def _raise_special(self, special: Any, message: str) -> None:
@@ -449,9 +552,9 @@ class Session:
             self.sock.close()
             self.sock = None
         self.kill()
-        if self.job_dir:
-            shutil.rmtree(self.job_dir, ignore_errors=True)
-            self.job_dir = None
+        if self.stderr is not None:
+            self.stderr.close()
+            self.stderr = None
 
     def final_delegations(self) -> set[str]:
         (enc,) = self.request("delegations")
@@ -496,8 +599,12 @@ class Session:
         return self._decode(enc, grad=True)
 
     def _apply_syncs(self, syncs: Any, args: tuple, kwargs: dict) -> None:
+        """Copy in-place changes back into the arguments, or only note them (``copy_back``)."""
         if type(syncs) is not list:
             raise ProtocolError("malformed sync list")
+        if not self.copy_back:
+            self.mutations += [_describe_position(item) for item in syncs]
+            return
         for item in syncs:
             try:
                 (where, index), kind, enc = item
@@ -524,6 +631,17 @@ class Session:
                 raise ProtocolError("a gradient has the wrong shape")
             result.append(g.to(x.dtype))
         return result
+
+
+def _describe_position(item: Any) -> str:
+    """``argument 2`` or ``argument 'batch'`` for one entry of a sync list."""
+    try:
+        (where, index), _kind, _enc = item
+    except (TypeError, ValueError):
+        raise ProtocolError("malformed sync entry") from None
+    if where == "arg" and type(index) is int:
+        return f"argument {index + 1}"
+    return f"argument {str(index)[:40]!r}"
 
 
 def _apply_state(kind: str, target: Any, new: Any) -> None:

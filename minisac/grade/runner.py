@@ -29,7 +29,10 @@ import json
 import multiprocessing
 import os
 import secrets
+import shutil
 import signal
+import sys
+import tempfile
 import threading
 import time
 import zlib
@@ -41,13 +44,15 @@ from typing import Any
 
 from minisac.check import CheckFailed
 from minisac.grade import hidden as hidden_mod
-from minisac.grade import landlock, remote, sandbox
+from minisac.grade import isolation as isolation_mod
+from minisac.grade import landlock, remote, sandbox, stubs
 from minisac.grade import references as refs
 from minisac.grade.release import (
     Exercise,
     ReleasedNotebook,
     check_takes_seed,
     grading_mode,
+    in_place_contract,
     load_release,
 )
 from minisac.grade.submission import (
@@ -122,11 +127,30 @@ def _module_file(name: str) -> Path | None:
     return module if module is not None and module.is_file() else None
 
 
-def _minisac_sources(modules: set[str]) -> list[Path]:
-    """The files of these minisac modules and of every minisac module they import (by AST)."""
+def _third_party_imports(path: Path) -> set[str]:
+    """The modules a minisac file imports at its top level, other than minisac's own."""
+    try:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+    except (SyntaxError, OSError):
+        return set()
+    found = set()
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            found.add(node.module)
+    return {m for m in found if m.split(".")[0] not in ("minisac", "__future__")}
+
+
+def _minisac_sources(modules: set[str], *, grader: bool = True) -> list[Path]:
+    """The files of these minisac modules and of every minisac module they import (by AST).
+
+    ``grader``: also those of ``minisac.grade`` and what it imports.
+    """
     seen: set[Path] = set()
     todo = [m for m in modules if m == "minisac" or m.startswith("minisac.")]
-    todo += [f"minisac.grade.{p.stem}" for p in _MINISAC.joinpath("grade").glob("*.py")]
+    if grader:
+        todo += [f"minisac.grade.{p.stem}" for p in _MINISAC.joinpath("grade").glob("*.py")]
     while todo:
         path = _module_file(todo.pop())
         if path is None or path in seen:
@@ -172,6 +196,7 @@ class _Prepared:
     takes_seed: bool
     references: list[str]
     problem: str | None = None
+    in_place: bool = False  # the exercise's contract changes its arguments in place
 
 
 class Grader:
@@ -188,22 +213,64 @@ class Grader:
         self._prepared: dict[str, _Prepared] = {}
         self._zygote: remote.Zygote | None = None
         self._roots: dict[str, list[str]] = {}
+        self._copies_dir: Path | None = None
         self.landlock_abi = 0
 
     # ------------------------------------------------------------------ setup
 
     def zygote(self) -> remote.Zygote:
         if self._zygote is None:
-            imports = sorted({m for rnb in self.release for m in rnb.imports})
-            self._zygote = remote.Zygote(imports)
+            isolated = self.isolation()
+            copies_dir = Path(tempfile.mkdtemp(prefix="minisac-copies-"))
+            self._copies_dir = copies_dir
+            forbidden = {
+                ex.key: self.prepare(ex).references for rnb in self.release for ex in rnb.exercises
+            }
+            stubs.build_copies(copies_dir / "copies", forbidden)
+            self._zygote = remote.Zygote(
+                self.preimports(),
+                bwrap=isolated.bwrap,
+                copies=copies_dir / "copies",
+                zygote_package=stubs.build_zygote_package(copies_dir),
+                binds=sorted({r for rnb in self.release for r in self.read_roots(rnb)}),
+            )
             self._zygote.start()
             self.landlock_abi = int(self._zygote.info.get("landlock", 0))
         return self._zygote
+
+    def isolation(self) -> isolation_mod.Isolation:
+        return self.isolation_for(self.config.limits)
+
+    @staticmethod
+    def isolation_for(limits: remote.Limits) -> isolation_mod.Isolation:
+        """bubblewrap if available and wanted; raises under ``require_isolation`` otherwise."""
+        if not limits.isolation:
+            found = isolation_mod.Isolation(None, "isolation was turned off (--no-isolation)")
+        else:
+            found = isolation_mod.probe()
+        if limits.require_isolation:
+            isolation_mod.require(found)
+        return found
+
+    def preimports(self) -> list[str]:
+        """What the zygote imports once: the setup cells' libraries, and those minisac uses.
+
+        Never minisac itself: each exercise imports it from its own copy, without the reference.
+        """
+        modules = {m for rnb in self.release for m in rnb.imports}
+        minisac_modules = {m for m in modules if m.split(".")[0] == "minisac"}
+        modules -= minisac_modules
+        for path in _minisac_sources(minisac_modules, grader=False):
+            modules |= _third_party_imports(path)
+        return sorted(m for m in modules if m.split(".")[0] != "minisac")
 
     def close(self) -> None:
         if self._zygote is not None:
             self._zygote.cleanup()
             self._zygote = None
+        if self._copies_dir is not None:
+            shutil.rmtree(self._copies_dir, ignore_errors=True)
+            self._copies_dir = None
 
     def prepare(self, ex: Exercise) -> _Prepared:
         if ex.key not in self._prepared:
@@ -214,6 +281,7 @@ class Grader:
                     grading_mode(check),
                     check_takes_seed(check),
                     refs.references_for(ex, check),
+                    in_place=in_place_contract(ex, check),
                 )
             except Exception as err:
                 prepared = _Prepared(
@@ -222,6 +290,13 @@ class Grader:
                     False,
                     [],
                     f"the check {ex.check_name} cannot be imported: {err}",
+                )
+            if prepared.mode == "sandbox":
+                prepared.problem = (
+                    f"{ex.check_name} asks to run inside the sandbox (grading = 'sandbox'), "
+                    "which the grader no longer does: a check there shares the process with the "
+                    "student's code. Make it call the student's function with data and compare "
+                    "in the grader (see 'For authors of checks')"
                 )
             self._prepared[ex.key] = prepared
         return self._prepared[ex.key]
@@ -233,7 +308,7 @@ class Grader:
         return self._roots[rnb.stem]
 
     def _find_read_roots(self, rnb: ReleasedNotebook) -> list[str]:
-        base = self.zygote().info.get("roots", [])
+        base = sandbox.base_read_roots()
         extra = list(self.config.limits.extra_read_roots)
         for module in rnb.imports:
             top = module.split(".")[0]
@@ -299,6 +374,8 @@ class Grader:
             self.read_roots(rnb)
             for ex in rnb.exercises:
                 self.prepare(ex)
+        if "torch" in sys.modules:  # the checks' first optimiser step would pay for it
+            sandbox.warm_up_torch()
 
     def grade_exercise(
         self, student: str, rnb: ReleasedNotebook, ex: Exercise, found: dict
@@ -330,9 +407,7 @@ class Grader:
             for c in rnb.cells[: ex.cell_index]
             if c.cell_type == "code" and not c.exercise and not c.check_for
         ]
-        findings = refs.find_delegation(
-            [source], setup_sources, prepared.references, forbid_checks=prepared.mode == "sandbox"
-        )
+        findings = refs.find_delegation([source], setup_sources, prepared.references)
         if findings:
             finding = findings[0]
             if finding.kind == "reference":
@@ -353,24 +428,27 @@ class Grader:
             "check_kwargs": ex.check_kwargs,
             "takes_seed": prepared.takes_seed,
             "seed": seed,
-            "cell_budget_s": self.config.limits.budget,
+            "cell_budget_s": self.limits_for(ex).budget,
         }
-        limits = self.config.limits
+        limits = self.limits_for(ex)
         deadline = start + limits.timeout_s
-        session = remote.Session(zygote, limits, read_roots, deadline)
+        session = remote.Session(zygote, limits, read_roots, deadline, zygote.package_for(ex.key))
+        session.copy_back = prepared.in_place
         try:
             with _alarm(deadline, limits.timeout_s):
-                status, message = self._run(session, spec, prepared, rnb, ex, seed)
-                if prepared.mode == "remote" and (status == "passed" or session.delegations):
-                    session.final_delegations()
+                try:
+                    status, message = self._run(session, spec, prepared, rnb, ex, seed)
+                except CheckFailed as err:  # a call to the reference's stub fails the check
+                    status, message = "failed", str(err)
+                session.final_delegations()
+                if session.mutations:
+                    status, message = _mutation_result(ex, status, message, session.mutations)
                 used = session.delegations
                 if used:
                     status = "failed"
                     message = _delegation_message(
                         ex, f"your code called `{sorted(used)[0]}` while it was graded"
                     )
-        except CheckFailed as err:
-            status, message = "failed", str(err)
         except remote.SandboxFailure as err:
             status, message = err.status, err.message
         except remote.ProtocolError as err:
@@ -385,11 +463,14 @@ class Grader:
         points = ex.points if status == "passed" else 0.0
         return result(status, message + note, points)
 
+    def limits_for(self, ex: Exercise) -> remote.Limits:
+        """The run's limits, with the exercise's own timeout (cell metadata) if it has one."""
+        if ex.timeout is None:
+            return self.config.limits
+        return dataclasses.replace(self.config.limits, timeout_s=ex.timeout, cell_budget_s=None)
+
     def _run(self, session, spec, prepared, rnb, ex, seed) -> tuple[str, str]:
         ready = session.start(spec)
-        if prepared.mode == "sandbox":
-            _, status, message = ready.value
-            return status, message
         kwargs = dict(ex.check_kwargs)
         if prepared.takes_seed:
             kwargs["seed"] = seed
@@ -410,6 +491,20 @@ class Grader:
             except Exception:
                 return "failed", f"the hidden test '{test.name}' failed"
         return "passed", message
+
+
+def _mutation_result(
+    ex: Exercise, status: str, message: str, changed: list[str]
+) -> tuple[str, str]:
+    """An exercise whose function changed its inputs in place (its contract forbids it) fails."""
+    which = ", ".join(dict.fromkeys(changed))
+    what = (
+        f"your function changed its input ({which}) in place. {ex.function} must not modify "
+        "its arguments: work on a copy (e.g. x = x.copy() or x.clone()) or build new values"
+    )
+    if status == "passed":
+        return "failed", f"{ex.id}: 0 points, because {what}."
+    return status, f"{message}\n(Also, {what}.)"
 
 
 def _delegation_message(ex: Exercise, what: str) -> str:
@@ -467,7 +562,7 @@ def grade_all(
     print_ = progress
     fp = fingerprint(config, release)
     for warning in sandbox_warnings(config, [submissions, out]):
-        print_(f"warning: {warning}")
+        print_(f"WARNING: {warning}")
     everyone = discover(submissions)
     if students:
         unknown = sorted(set(students) - set(everyone))
@@ -540,14 +635,24 @@ def grade_all(
 
 
 def sandbox_warnings(config: GradeConfig, private: list[Path]) -> list[str]:
-    """What weakens the sandbox here: no Landlock, or private folders inside its readable ones."""
+    """What weakens the sandbox here: no bubblewrap, no Landlock, private folders in reach.
+
+    Raises :class:`~minisac.grade.isolation.IsolationUnavailable` under ``require_isolation``
+    when bubblewrap cannot isolate the sandbox here.
+    """
+    limits = config.limits
+    found = Grader.isolation_for(limits)
     warnings = []
-    if not config.limits.landlock or landlock.abi_version() < 1:
+    if not found.available:
+        warnings.append(found.warning())
+    if not limits.landlock or landlock.abi_version() < 1:
         warnings.append(
-            "Landlock is not in use, so the sandbox's file-system confinement is only its audit "
-            "hook, which determined code can get around; grade on Linux >= 5.13 with Landlock"
+            "Landlock is not in use, so inside the sandbox its file-system confinement is "
+            "only its audit hook; grade on Linux >= 5.13 with Landlock"
         )
-    roots = [*sandbox.base_read_roots(), *config.limits.extra_read_roots]
+    if found.available:  # the sandbox's file system holds none of the grader's folders
+        return warnings
+    roots = [*sandbox.base_read_roots(), *limits.extra_read_roots]
     places = [*private, *([config.hidden_tests] if config.hidden_tests else [])]
     for place in places:
         real = os.path.realpath(place)

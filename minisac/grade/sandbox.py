@@ -1,28 +1,34 @@
 """The sandbox: the only place where a student's code runs.
 
 A *zygote* process is started once per grading worker (``python -I``, a minimal environment,
-single-threaded BLAS) and imports the heavy libraries the notebooks use. For every exercise the
-worker asks it to fork a child, which before running any student code:
+single-threaded BLAS), inside bubblewrap's namespaces where available (see
+:mod:`minisac.grade.isolation`; as root it first switches to a uid of its own). It imports the
+heavy libraries the notebooks use, but never minisac beyond ``minisac.grade``. For every
+exercise the worker asks it to fork a child, which before running any student code:
 
-1. becomes the leader of a new session and process group (the grader kills the whole group);
-2. gets stdin from /dev/null and stdout/stderr into files in its temporary folder;
-3. gets a temporary HOME, TMPDIR and working directory, and an environment with no secrets;
+1. becomes the leader of a new session and process group (the zygote kills the group, and
+   inside bubblewrap every other process of its PID namespace, when the exercise ends);
+2. gets stdin from /dev/null and stdout/stderr into unnamed files the grader opened;
+3. gets a fresh work folder as HOME, TMPDIR and working directory, and an environment with no
+   secrets;
 4. gets resource limits: address space (``RLIMIT_AS``), CPU seconds (``RLIMIT_CPU``), file
-   size and no core dumps;
-5. drops every Linux capability (if the grader runs as root), then enters a Landlock domain
-   (see :mod:`minisac.grade.landlock`): it can read only Python, its packages, minisac and the
-   system folders, and write only its temporary folder;
-6. installs an audit hook (a second layer, with friendlier messages, and the only one where
-   Landlock is missing): no subprocesses, signals, sockets, limit changes, writes outside the
-   temporary folder or reads outside the allowed folders; no ctypes while student code runs;
-7. wraps the reference implementations of the exercise being graded, to record whether the
-   student's code calls them.
+   size, no core dumps, open files and processes (``RLIMIT_NPROC``);
+5. imports minisac from the exercise's copy (:mod:`minisac.grade.stubs`), in which the
+   exercise's references and every check are stubs;
+6. drops every Linux capability, then enters a Landlock domain (see
+   :mod:`minisac.grade.landlock`): it can read only Python, its packages, the exercise's copy
+   of minisac and the system folders, and write only its work folder;
+7. installs an audit hook (a layer with friendlier messages, not a boundary): no subprocesses,
+   signals, sockets, limit changes, writes outside the work folder or reads outside the
+   allowed folders; no ctypes while student code runs;
+8. wraps the exercise's references (stubs by now) to record calls from the student's code.
 
 The child then runs the instructor's setup cells and the student's cells (earlier graded cells
 with a time budget, errors tolerated; the graded cell strictly), and serves requests from the
 grader over its socket: call this function with these arguments, read this attribute,
-back-propagate these gradients. The expected answers never exist in the sandbox: the checks run
-in the grader and only send inputs in. See :mod:`minisac.grade.remote` for the other end.
+back-propagate these gradients. No check runs here, and the expected answers never exist here:
+the checks run in the grader and only send inputs in. See :mod:`minisac.grade.remote` for the
+other end.
 """
 
 from __future__ import annotations
@@ -32,7 +38,6 @@ import contextlib
 import functools
 import hashlib
 import importlib
-import io
 import itertools
 import json
 import linecache
@@ -41,20 +46,21 @@ import pickle
 import random
 import re
 import resource
+import shutil
 import signal
 import socket
 import sys
 import tempfile
+import time
 import traceback
 import types
 from typing import Any
 
 from minisac.grade import landlock, wire
 
-__all__ = ["zygote_main", "sandbox_handle", "base_read_roots"]
+__all__ = ["zygote_main", "sandbox_handle", "base_read_roots", "warm_up_torch"]
 
 _MINISAC_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
-_GRADE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
 STUDENT_FILE = "<student-cell"  # code objects compiled from a student's cell
 SETUP_FILE = "<setup-cell"  # ... and from an instructor's setup cell
 _SYSTEM_READ_ROOTS = (
@@ -108,18 +114,92 @@ def _preimport(modules: list[str]) -> None:
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)
-        # Imported lazily by the first backward with explicit gradients (it pulls in sympy):
-        # a second and more per exercise if it were left to each child.
+        warm_up_torch()
+
+
+def warm_up_torch() -> None:
+    """Import what torch imports lazily on first use (seconds each time), once, here.
+
+    The first backward with explicit gradients pulls in sympy, the first optimiser step
+    ``torch._dynamo``; unpickling a module and an optimiser is what a proxied call does.
+    """
+    with contextlib.suppress(BaseException):
+        import torch
+
+        importlib.import_module("torch.fx.experimental.symbolic_shapes")
+        layer = torch.nn.Linear(1, 1)
+        optimizer = torch.optim.SGD(layer.parameters(), lr=0.1)
+        layer(torch.zeros(1)).sum().backward()
+        optimizer.step()
+        pickle.loads(pickle.dumps((layer, optimizer)))
+
+
+def _become(uid: int) -> None:
+    """Give up root for ``uid`` (and as many gids): every capability goes with it."""
+    os.setgroups([])
+    os.setresgid(uid, uid, uid)
+    os.setresuid(uid, uid, uid)
+
+
+_SPARE_PROCESSES = 32  # tasks a child may start (threads included)
+
+
+def _namespace_tasks() -> int:
+    """Tasks (threads) of every process in this PID namespace, from /proc."""
+    total = 0
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            with contextlib.suppress(OSError):
+                total += len(os.listdir(f"/proc/{name}/task"))
+    return total
+
+
+def _sweep() -> None:
+    """Kill every process of this PID namespace except its init (1) and this zygote.
+
+    Only used inside bubblewrap, where the namespace holds nothing but the sandbox: whatever an
+    exercise started and left behind (``setsid`` included) dies before the next one runs.
+    """
+    me = os.getpid()
+    for _ in range(50):
+        others = [int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) not in (1, me)]
+        if not others:
+            return
+        for pid in others:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.002)
+
+
+def _spawn(ctrl: socket.socket, fds: list[int], command: dict, roots: list[str]) -> None:
+    """The forked child: never returns."""
+    code = 70
+    try:
+        ctrl.detach()
+        code = _child(fds, command, roots)
+    except BaseException:
         with contextlib.suppress(BaseException):
-            importlib.import_module("torch.fx.experimental.symbolic_shapes")
+            traceback.print_exc()
+    finally:
+        with contextlib.suppress(BaseException):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
 
 
-def zygote_main(ctrl_fd: int, preimports: list[str]) -> None:
-    """Serve ``spawn`` / ``reap`` requests from one grading worker until it goes away."""
+def zygote_main(ctrl_fd: int, preimports: list[str], options: dict | None = None) -> None:
+    """Serve ``spawn`` / ``reap`` requests from one grading worker until it goes away.
+
+    ``options``: ``uid`` to switch to first (the grader runs as root), ``sweep`` to kill
+    leftover processes after each exercise (only inside bubblewrap's PID namespace).
+    """
+    options = options or {}
     ctrl = socket.socket(fileno=ctrl_fd)
+    if options.get("uid") is not None:
+        _become(int(options["uid"]))
     _preimport(preimports)
     roots = base_read_roots()
-    children: set[int] = set()
+    children: dict[int, str] = {}  # pid -> its work folder
 
     def reply(obj: dict) -> None:
         ctrl.send(json.dumps(obj).encode())
@@ -135,23 +215,15 @@ def zygote_main(ctrl_fd: int, preimports: list[str]) -> None:
         if command["cmd"] == "info":
             reply({"roots": roots, "landlock": landlock.abi_version(), "pid": os.getpid()})
         elif command["cmd"] == "spawn":
+            command["dir"] = tempfile.mkdtemp(prefix="job-")
+            if command.get("nproc") == "namespace":  # everything here runs as our uid
+                command["nproc"] = _namespace_tasks() + _SPARE_PROCESSES
             pid = os.fork()
-            if pid == 0:  # the child: never returns to this loop
-                code = 70
-                try:
-                    ctrl.detach()
-                    code = _child(fds, command, roots)
-                except BaseException:
-                    with contextlib.suppress(BaseException):
-                        traceback.print_exc()
-                finally:
-                    with contextlib.suppress(BaseException):
-                        sys.stdout.flush()
-                        sys.stderr.flush()
-                    os._exit(code)
+            if pid == 0:
+                _spawn(ctrl, fds, command, roots)
             for fd in fds:
                 os.close(fd)
-            children.add(pid)
+            children[pid] = command["dir"]
             reply({"pid": pid})
         elif command["cmd"] == "reap":
             pid, status = int(command["pid"]), None
@@ -159,7 +231,9 @@ def zygote_main(ctrl_fd: int, preimports: list[str]) -> None:
                 with contextlib.suppress(OSError):
                     os.killpg(pid, signal.SIGKILL)
                 _, status = os.waitpid(pid, 0)
-                children.discard(pid)
+                if options.get("sweep"):
+                    _sweep()
+                shutil.rmtree(children.pop(pid), ignore_errors=True)
             reply({"status": status})
     for pid in children:
         with contextlib.suppress(OSError):
@@ -180,6 +254,39 @@ def _set_limits(command: dict) -> None:
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     with contextlib.suppress(ValueError, OSError):
         resource.setrlimit(resource.RLIMIT_NOFILE, (256, 256))
+    if command.get("nproc") is not None:  # processes (threads) of this uid, all told
+        nproc = int(command["nproc"])
+        resource.setrlimit(resource.RLIMIT_NPROC, (nproc, nproc))
+
+
+class _CopyFinder:
+    """Finds ``minisac`` modules (other than ``minisac.grade``) in the exercise's copy only."""
+
+    def __init__(self, root: str) -> None:
+        self.root = root
+
+    def find_spec(self, fullname: str, path=None, target=None):
+        if fullname.split(".")[0] != "minisac" or fullname.startswith("minisac.grade"):
+            return None
+        from importlib.machinery import PathFinder
+
+        folder = os.path.join(self.root, *fullname.split(".")[:-1])
+        spec = PathFinder.find_spec(fullname, [folder])
+        if spec is None:
+            raise ModuleNotFoundError(f"No module named {fullname!r}", name=fullname)
+        return spec
+
+
+def _use_package_copy(root: str) -> None:
+    """Import minisac (all but ``minisac.grade``) from ``root``: the exercise's stubbed copy."""
+    for name in [n for n in sys.modules if n.startswith("minisac.")]:
+        if not name.startswith("minisac.grade"):
+            del sys.modules[name]
+    sys.meta_path.insert(0, _CopyFinder(root))
+    package = sys.modules.get("minisac")
+    if package is not None:
+        package.__path__ = [os.path.join(root, "minisac")]
+    importlib.invalidate_caches()
 
 
 def _child(fds: list[int], command: dict, roots: list[str]) -> int:
@@ -216,6 +323,10 @@ def _child(fds: list[int], command: dict, roots: list[str]) -> int:
     _set_limits(command)
 
     read_roots = sorted(set(roots) | set(command.get("read_roots", [])))
+    if command.get("package"):  # the real package (its references) is out of reach
+        _use_package_copy(command["package"])
+        read_roots = [r for r in read_roots if r != _MINISAC_DIR.rstrip(os.sep)]
+        read_roots.append(command["package"])
     write_roots = [job_dir]
     abi = 0
     if os.geteuid() == 0:
@@ -438,9 +549,11 @@ class _Runtime:
             owner, attr = _locate(dotted)
             if owner is None:
                 continue
-            self.wrapped.add(dotted)
             original = getattr(owner, attr, None)
-            if original is None or isinstance(original, type) or not callable(original):
+            if original is None:  # its module is still being imported: try again later
+                continue
+            self.wrapped.add(dotted)
+            if isinstance(original, type) or not callable(original):
                 continue
             wrapper = self._wrapper(original, dotted)
             with contextlib.suppress(AttributeError, TypeError):
@@ -463,7 +576,7 @@ class _Runtime:
         runtime = self
 
         def reference(*args, **kwargs):
-            if runtime.recording and not _trusted_caller(sys._getframe(1)):
+            if runtime.recording:  # no caller is trusted: minisac's own code included
                 runtime.delegations.add(label)
             return original(*args, **kwargs)
 
@@ -546,9 +659,6 @@ class _Runtime:
             target = eval(spec["function"], self.namespace)
         except BaseException as exc:
             self.send(("undefined", spec["function"], f"{type(exc).__name__}: {exc}"))
-            return 0
-        if spec.get("mode") == "sandbox":
-            self.send(self.check_here(spec, target))
             return 0
         self.send(("ready", self.encoder.encode(target), self.notes, self.landlock_abi))
         return self.serve()
@@ -673,44 +783,9 @@ class _Runtime:
                 result[k] = None if g is None else g.detach()
         return ("ok", self.plain(result))
 
-    def check_here(self, spec: dict, target) -> tuple:
-        """The weaker mode: run the check itself inside the sandbox."""
-        from minisac.check import CheckFailed, NotImplementedYet
-
-        module_name, _, name = spec["check"].rpartition(".")
-        check = getattr(importlib.import_module(module_name), name)
-        runtime = self
-
-        def student_function(*args, **kwargs):
-            with runtime.as_student():
-                return target(*args, **kwargs)
-
-        out = io.StringIO()
-        kwargs = dict(spec.get("check_kwargs", {}))
-        if spec.get("takes_seed", True):
-            kwargs["seed"] = spec["seed"]
-        try:
-            with contextlib.redirect_stdout(out):
-                check(student_function, **kwargs)
-        except NotImplementedYet as exc:
-            return ("checked", "failed", str(exc), sorted(self.delegations))
-        except CheckFailed as exc:
-            return ("checked", "failed", str(exc), sorted(self.delegations))
-        except BaseException as exc:
-            return self.error(exc)
-        lines = [line for line in out.getvalue().splitlines() if line.strip()]
-        return ("checked", "passed", lines[-1] if lines else "passed", sorted(self.delegations))
-
 
 def _raise_budget(signum, frame):
     raise _CellBudget("this cell ran past its time budget")
-
-
-def _trusted_caller(frame) -> bool:
-    filename = frame.f_code.co_filename
-    if filename.startswith(SETUP_FILE):
-        return True
-    return filename.startswith(_MINISAC_DIR) and not filename.startswith(_GRADE_DIR)
 
 
 def _locate(dotted: str) -> tuple[Any, str]:

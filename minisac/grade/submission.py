@@ -13,16 +13,27 @@ When several cells qualify, the last one wins, as it would when running the note
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from minisac.exercises import EXERCISE_TAG_PREFIX
 from minisac.grade.release import ReleasedNotebook
 
-__all__ = ["StudentNotebook", "discover", "read_notebook", "match_notebooks", "find_cells"]
+__all__ = [
+    "StudentNotebook",
+    "LinkedSubmission",
+    "discover",
+    "read_notebook",
+    "read_submission_file",
+    "match_notebooks",
+    "find_cells",
+]
 
 
 @dataclass
@@ -46,6 +57,7 @@ class StudentNotebook:
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_MAX_BYTES = 50 * 1024 * 1024
 
 
 def safe_name(name: str) -> str:
@@ -56,8 +68,43 @@ def safe_name(name: str) -> str:
     return safe
 
 
+class LinkedSubmission(OSError):
+    """A submitted file is a symbolic or hard link: it may be someone else's work."""
+
+
+def read_submission_file(path: Path, limit: int = _MAX_BYTES) -> bytes:
+    """The bytes of a submitted file, refusing links (``O_NOFOLLOW``, one link count).
+
+    A symbolic link (to another student's notebook, to solutions/, to the hidden tests), which
+    an extracted zip or tar file may hold, is refused with a message naming it; so is a hard
+    link. The file is read through the one descriptor opened here.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            raise LinkedSubmission(
+                f"{path.name} is a symbolic link, not a notebook of yours: it is not graded. "
+                "Hand in the notebook file itself"
+            ) from None
+        raise
+    with os.fdopen(fd, "rb") as f:
+        info = os.fstat(f.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise LinkedSubmission(f"{path.name} is not a regular file: it is not graded")
+        if info.st_nlink > 1:
+            raise LinkedSubmission(
+                f"{path.name} is a hard link to another file: it is not graded. "
+                "Hand in your own copy of the notebook"
+            )
+        return f.read(limit + 1)
+
+
 def discover(submissions: Path) -> dict[str, list[Path]]:
-    """Student name -> their notebook files (sorted), for every entry of ``submissions``."""
+    """Student name -> their notebook files (sorted), for every entry of ``submissions``.
+
+    An entry that is a symbolic link is listed as it is, so that reading it reports the link.
+    """
     submissions = Path(submissions)
     if not submissions.is_dir():
         raise FileNotFoundError(f"{submissions} is not a folder of submissions")
@@ -65,7 +112,9 @@ def discover(submissions: Path) -> dict[str, list[Path]]:
     for entry in sorted(submissions.iterdir()):
         if entry.name.startswith("."):
             continue
-        if entry.is_dir():
+        if entry.is_symlink():
+            students[entry.stem if entry.suffix == ".ipynb" else entry.name] = [entry]
+        elif entry.is_dir():
             files = sorted(
                 p
                 for p in entry.rglob("*.ipynb")
@@ -82,7 +131,10 @@ def submission_hash(files: list[Path], root: Path | None = None) -> str:
     for path in files:
         digest.update(str(path.relative_to(root) if root else path.name).encode())
         digest.update(b"\0")
-        digest.update(path.read_bytes())
+        try:
+            digest.update(read_submission_file(path))
+        except OSError as err:
+            digest.update(str(err).encode())
         digest.update(b"\0")
     return digest.hexdigest()
 
@@ -90,10 +142,12 @@ def submission_hash(files: list[Path], root: Path | None = None) -> str:
 def read_notebook(path: Path) -> StudentNotebook:
     """Read a student's notebook without trusting it to be valid (JSON errors are reported)."""
     try:
-        raw = Path(path).read_bytes()
+        raw = read_submission_file(Path(path))
+    except LinkedSubmission as err:
+        return StudentNotebook(path, error=str(err))
     except OSError as err:
         return StudentNotebook(path, error=f"{path.name} cannot be read: {err}")
-    if len(raw) > 50 * 1024 * 1024:
+    if len(raw) > _MAX_BYTES:
         return StudentNotebook(path, error=f"{path.name} is larger than 50 MB")
     try:
         nb = json.loads(raw.decode("utf-8", "replace"))

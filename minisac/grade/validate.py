@@ -15,7 +15,7 @@ from pathlib import Path
 
 from minisac.exercises import build_all
 from minisac.grade import remote
-from minisac.grade.runner import GradeConfig, Grader
+from minisac.grade.runner import GradeConfig, Grader, sandbox_warnings
 from minisac.grade.submission import find_cells, read_notebook
 
 __all__ = ["validate"]
@@ -44,6 +44,8 @@ def validate(
         limits=limits or remote.Limits(timeout_s=60),
         hidden_tests=hidden_tests,
     )
+    for warning in sandbox_warnings(config, []):
+        progress(f"WARNING: {warning}")
     grader = Grader(config)
     seed_list = [0] + [secrets.randbelow(2**31) for _ in range(max(seeds - 1, 0))]
     try:
@@ -59,7 +61,8 @@ def validate(
             for ex in rnb.exercises:
                 problems += [f"{ex.key}: {p}" for p in ex.problems]
                 bad = []
-                for seed in seed_list:
+                seeds_here = seed_list[: ex.seeds] if ex.seeds else seed_list
+                for seed in seeds_here:
                     grader.fixed_seed = seed
                     got = grader.grade_exercise("solution", rnb, ex, solution_cells)
                     if got.status != "passed":
@@ -67,7 +70,7 @@ def validate(
                             f"the solution gets '{got.status}' with seed {seed}: {got.message}"
                         )
                         break
-                grader.fixed_seed = seed_list[-1]
+                grader.fixed_seed = seeds_here[-1]
                 stub = grader.grade_exercise("stub", rnb, ex, stub_cells)
                 if stub.status == "passed" or stub.points > 0:
                     bad.append("the released stub passes its check")
@@ -80,16 +83,11 @@ def validate(
                     )
                 line = (
                     f"{'ok ' if not bad else 'BAD'} {ex.key} ({ex.points:g} points, {mode} check): "
-                    f"solution passes (seeds {', '.join(map(str, seed_list))}), "
+                    f"solution passes (seeds {', '.join(map(str, seeds_here))}), "
                     f"stub gets '{stub.status}'"
                 )
                 progress(line if not bad else f"BAD {ex.key}: " + "; ".join(bad))
                 problems += [f"{ex.key}: {b}" for b in bad]
-        if grader.landlock_abi == 0:
-            progress(
-                "warning: Landlock is not available on this machine, so the sandbox relies on "
-                "its audit hook alone (see the instructor guide)"
-            )
     finally:
         grader.close()
         grader.fixed_seed = None

@@ -16,3 +16,9 @@ def does_not_modify_its_input(fn, seed):
     before = Q.copy()
     fn(Q, 0.5)
     assert np.array_equal(Q, before), "the function changed Q in place"
+
+
+@hidden_test("soft_policy_improvement")
+def uniform_for_a_huge_temperature(fn, seed):
+    Q = np.random.default_rng(seed).normal(size=(4, 3))
+    assert np.allclose(fn(Q, 1e9), 1.0 / 3.0), "not uniform for alpha -> infinity"

@@ -1,0 +1,5 @@
+# exercise: soft_policy_improvement
+# Never return.
+def soft_policy_improvement(Q, alpha):
+    while True:
+        pass
