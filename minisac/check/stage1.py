@@ -287,15 +287,16 @@ def check_gaussian_log_prob(fn: Callable, seed: int = 0) -> None:
     )
 
     # Broadcasting: one mean and log_std for the whole batch, as for a state-independent policy.
-    mean_1, log_std_1 = mean.reshape(-1, d)[0], log_std.reshape(-1, d)[0]  # (d,)
-    expected_b = _gaussian_reference(x, mean_1, log_std_1)
-    got_b = _call_unchanged(
-        name, fn, {"x": x.clone(), "mean": mean_1.clone(), "log_std": log_std_1.clone()}
-    )
-    compare(
+    broadcast = {"x": x, "mean": mean.reshape(-1, d)[0], "log_std": log_std.reshape(-1, d)[0]}
+    expected_b, expected_grads_b = _value_and_grads(_gaussian_reference, broadcast)
+    student_b = {key: _leaf(t) for key, t in broadcast.items()}
+    got_b = _require_tensor(name, _call_unchanged(name, fn, student_b))
+    compare_value_and_grad(
         name,
         got_b,
         expected_b,
+        student_b,
+        expected_grads_b,
         inputs=f"x of shape {_fmt_shape(shape)} with mean and log_std of shape ({d},)",
         atol=1e-6,
         rtol=1e-7,
@@ -416,8 +417,10 @@ def check_reparameterised_sample(fn: Callable, seed: int = 0) -> None:
             "with the full shape (*sample_shape, *loc.shape)."
         )
 
-    # Gradients: the whole point of the trick.
-    grad_loc, grad_log_std = gradients(name, u, [loc_in, log_std_in])
+    # Gradients: the whole point of the trick. With random weights w on the samples, the
+    # reparameterisation gives ∂(w·u)/∂loc = Σ_i w_i and ∂(w·u)/∂log_std = Σ_i w_i σ ε_i.
+    weights = _tensor(np.random.default_rng(seed + 1).normal(size=(n, *shape)))
+    grad_loc, grad_log_std = gradients(name, u * weights.to(u.dtype), [loc_in, log_std_in])
     no_flow = (
         "Likely mistake: the sample was drawn without reparameterisation (.sample(), "
         "torch.normal(loc, σ), torch.no_grad() or .detach()). Write u = loc + σ·ε with "
@@ -430,22 +433,26 @@ def check_reparameterised_sample(fn: Callable, seed: int = 0) -> None:
     grad_log_std = zero if grad_log_std is None else grad_log_std
     if bool((grad_loc == 0).all() and (grad_log_std == 0).all()):
         raise CheckFailed(f"{name}: the gradients to loc and log_std are all zero.\n{no_flow}")
-    expected_grad_loc = torch.full_like(loc, float(n))  # Σ_samples ∂u/∂loc = n
-    expected_grad_log_std = (samples - loc).sum(0)  # Σ_samples σ·ε
-    if not torch.allclose(grad_loc.double(), expected_grad_loc, rtol=1e-4, atol=1e-6):
-        raise CheckFailed(
-            f"{name}: wrong gradient with respect to loc for {inputs}: the sum over samples of "
-            f"∂u/∂loc should be {n}, got {_short(grad_loc)}.\n"
-            "Likely mistake: loc was detached or enters u other than as loc + σ·ε."
-        )
-    if not torch.allclose(grad_log_std.double(), expected_grad_log_std, rtol=1e-4, atol=1e-3):
-        raise CheckFailed(
-            f"{name}: wrong gradient with respect to log_std for {inputs}.\n"
-            f"  expected Σ σ·ε = {_short(expected_grad_log_std)}\n"
-            f"  got              {_short(grad_log_std)}\n"
-            "Likely mistake: σ (or log_std) was detached, so the spread of the policy cannot "
-            "be trained through the sample; use σ = log_std.exp() inside the graph."
-        )
+    where = f"{inputs}, the gradient of Σ_i w_i u_i with random weights w"
+    compare(
+        f"{name} (gradient with respect to loc)",
+        grad_loc,
+        weights.sum(0),
+        inputs=where,
+        atol=1e-6,
+        rtol=1e-4,
+        hint="loc was detached or enters u other than as loc + σ·ε (∂u/∂loc = 1).",
+    )
+    compare(
+        f"{name} (gradient with respect to log_std)",
+        grad_log_std,
+        (weights * (samples - loc)).sum(0),
+        inputs=where,
+        atol=1e-3,
+        rtol=1e-4,
+        hint="σ (or log_std) was detached, so the spread of the policy cannot be trained "
+        "through the sample; use σ = log_std.exp() inside the graph (∂u/∂log_std = σ·ε).",
+    )
     passed(name, "right shape and distribution, and gradients flow to loc and log_std")
 
 
