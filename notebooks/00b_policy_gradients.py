@@ -39,7 +39,7 @@ import numpy as np
 from minisac import policy_gradient as pg
 from minisac import tabular
 from minisac.gridworlds import random_mdp
-from minisac.quiz import bank_quiz
+from minisac.quiz import Quiz, bank_questions
 
 np.set_printoptions(precision=4, suppress=True)
 plt.rcParams["figure.dpi"] = 80
@@ -486,23 +486,29 @@ plt.show()
 # critic that can be wrong, which notebooks 03 to 06 deal with.
 #
 # ## 7. Quiz
+#
+# Twelve questions from the course's question bank; `minisac/questions/nb00b_policy_gradients.toml`
+# holds more on this notebook, and notebook 07 draws on them. In JupyterLab, choose an answer and
+# press *Check*: every option, right or wrong, comes with an explanation.
 
 # %%
-quiz = bank_quiz(
-    ids=[
-        "pg-logderiv-trick",
-        "pg-no-model",
-        "pg-reinforce-variance",
-        "pg-rtg-causality",
-        "pg-baseline-unbiased",
-        "pg-advantage-definition",
-        "pg-is-ratio",
-        "pg-is-horizon",
-        "pg-pdl-which-policy",
-        "pg-surrogate-gradient",
-        "pg-trpo-constraint",
-        "pg-sac-off-policy",
-    ],
+quiz = Quiz(
+    bank_questions(
+        ids=[
+            "pg-logderiv-trick",
+            "pg-no-model",
+            "pg-reinforce-variance",
+            "pg-rtg-causality",
+            "pg-baseline-unbiased",
+            "pg-advantage-definition",
+            "pg-is-ratio",
+            "pg-is-horizon",
+            "pg-pdl-which-policy",
+            "pg-surrogate-gradient",
+            "pg-trpo-constraint",
+            "pg-sac-off-policy",
+        ]
+    ),
     title="Notebook 00b quiz: policy gradients",
     shuffle=0,
 )
