@@ -28,6 +28,7 @@ def test_q1_quotes_notebook_01s_measured_variances():
     d1, d64 = row.groups()
     assert f"from {d1} at d = 1 to {d64} at d = 64" in NB07
     assert 64 * 4 < float(d64) / float(d1) < 64**2  # "faster than linear growth"
+    assert round(float(d64) / float(d1), -2) == 1200 and "about 1 200" in NB07
     assert "linearly with d" not in NB07 and "sum of d independent terms" not in NB07
 
 
