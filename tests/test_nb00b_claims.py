@@ -101,3 +101,17 @@ def test_surrogate_and_trpo_numbers():
     assert (round(predicted[worst], 2), round(actual[worst], 2)) == (0.79, -1.07)
     # "with gamma = 0.9 the constant is several hundred times epsilon": C / eps = 4 gamma / (1-gamma)^2
     assert 4 * 0.9 / (1 - 0.9) ** 2 == pytest.approx(360)
+
+
+def test_importance_sampling_standard_errors(setting):
+    """pg-is-ess: 'the standard error grew from 0.002 to 0.077' (lambda = 0 to 2)."""
+    mdp, start, theta = setting
+    pi = pg.softmax_policy(theta)
+    direction = np.random.default_rng(3).normal(size=theta.shape)
+    batch = pg.sample_episodes(mdp, pi, start, 100_000, HORIZON, np.random.default_rng(4))
+    returns = (batch.rewards * mdp.gamma ** np.arange(HORIZON)).sum(axis=1)
+    errors = []
+    for lam in [0.0, 2.0]:
+        w = pg.importance_weights(batch, pg.softmax_policy(theta + lam * direction), pi)
+        errors.append(round((w * returns).std() / np.sqrt(batch.n), 3))
+    assert errors == [0.002, 0.077]
