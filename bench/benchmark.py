@@ -4,6 +4,12 @@ Run it in an environment that has both (see bench/requirements.txt)::
 
     python bench/benchmark.py                     # all three envs
     python bench/benchmark.py --envs Pendulum-v1 --steps 2000
+    python bench/benchmark.py --defaults --breakdown  # whole processes at each one's defaults
+
+``--defaults`` hands the rest of the command line to bench/defaults.py: ``python -m minisac
+train`` and SB3 at their own default thread counts, and at equal ones, timed as whole
+processes, and (``--breakdown``) one HumanoidStandup-v5 step split into its parts. What
+follows describes the in-process timing of this script.
 
 Both libraries: 256 × 2 networks, batch 256, lr 3e-4, τ 0.005, γ 0.99, one gradient step per
 environment step, automatic α, one torch thread, CPU, buffer 1e6 (minisac's buffer is
@@ -27,8 +33,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -218,7 +226,16 @@ def spread(ratios: list[float]) -> str:
 
 
 def main() -> None:
+    if "--defaults" in sys.argv[1:]:  # see the docstring
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from defaults import main as defaults_main
+
+        defaults_main([a for a in sys.argv[1:] if a != "--defaults"])
+        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--defaults", action="store_true", help="run bench/defaults.py with the other options"
+    )
     parser.add_argument("--envs", nargs="+", default=ENVS)
     parser.add_argument("--warmup", type=int, default=1000)
     parser.add_argument("--steps", type=int, default=1000)

@@ -54,3 +54,94 @@ def test_minisac_timing_runs_the_trainer(bench):
 def test_spread_names_lowest_and_highest(bench):
     assert bench.spread([1.5, 1.25, 2.0]) == "(1.25–2.00)"
     assert bench.spread([]) == ""
+
+
+# ----------------------------------------------------------------------------------------------
+# bench/defaults.py: whole processes at each library's defaults, and the step breakdown
+# ----------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def defaults():
+    spec = importlib.util.spec_from_file_location("defaults", BENCH.parent / "defaults.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_defaults_command_is_minisac_train_at_its_defaults(defaults):
+    """No --threads: the run gets minisac.machine.default_threads(), as a user's would."""
+    import argparse
+
+    from minisac.__main__ import add_train_arguments, config_from_args
+    from minisac.machine import default_threads
+
+    command = defaults.minisac_command("HumanoidStandup-v5", 4000, 1000, 3, "/tmp/x")
+    assert command[1:4] == ["-m", "minisac", "train"]
+    assert "--threads" not in command and "--her" not in command
+    parser = argparse.ArgumentParser()
+    add_train_arguments(parser)
+    config = config_from_args(parser.parse_args(command[4:]))
+    assert config.torch_threads == default_threads()
+    assert (config.steps, config.sac.learning_starts, config.seed) == (4000, 1000, 3)
+    assert config.eval_episodes == 1  # the least evaluation the command line allows
+
+    goal = defaults.minisac_command("PointMaze_UMaze-v3", 4000, 1000, 0, "/tmp/x", threads=2)
+    assert "--her" in goal and goal[-2:] == ["--threads", "2"]
+
+
+def test_sb3_command_leaves_threads_to_torch_unless_asked(defaults):
+    command = defaults.sb3_command("Pendulum-v1", 4000, 1000, 1)
+    assert command[1].endswith("sb3_train.py") and "--threads" not in command
+    assert command[-6:] == ["--steps", "4000", "--learning-starts", "1000", "--seed", "1"]
+    assert defaults.sb3_command("Pendulum-v1", 4000, 1000, 1, threads=1)[-2:] == ["--threads", "1"]
+
+
+def test_children_choose_their_own_threads_but_keep_the_profile(defaults, monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    monkeypatch.setenv("MKL_CBWR", "AVX2")
+    env = defaults.child_environment()
+    assert "OMP_NUM_THREADS" not in env and env["MKL_CBWR"] == "AVX2"
+
+
+def test_a_thread_count_equal_to_both_defaults_reuses_the_defaults_runs(defaults):
+    rows = defaults.settings([1, 2], {"minisac": 2, "sb3": 2})
+    assert [r["setting"] for r in rows] == ["defaults", "1 thread", "2 threads"]
+    assert [r.get("same_as") for r in rows] == [None, None, "defaults"]
+    assert not any("same_as" in r for r in defaults.settings([1, 2], {"minisac": 1, "sb3": 2}))
+    assert not any("same_as" in r for r in defaults.settings([2], {"minisac": 2, "sb3": 2}, False))
+
+
+def test_time_process_times_a_child(defaults):
+    import sys
+
+    timed = defaults.time_process([sys.executable, "-c", "pass"], defaults.child_environment())
+    assert timed["wall_s"] > 0 and timed["cpu_s"] >= 0
+    with pytest.raises(RuntimeError, match="failed"):
+        defaults.time_process([sys.executable, "-c", "raise SystemExit(3)"], {})
+
+
+def test_breakdown_of_a_tiny_run_adds_up(defaults):
+    import minisac.train as mt
+    from minisac.buffer import ReplayBuffer
+
+    originals = (mt.SAC.update, mt.SAC.act, ReplayBuffer.sample, ReplayBuffer.add, mt.make_env)
+    result = defaults.breakdown("Pendulum-v1", warmup=256, steps=6, threads=1)
+    assert (mt.SAC.update, mt.SAC.act, ReplayBuffer.sample, ReplayBuffer.add, mt.make_env) == (
+        originals
+    )
+    assert result["steps_timed"] == 6  # the first update falls on the last warm-up step
+    assert set(result["ms"]) == {*defaults.PARTS, "other"}
+    assert all(result["ms"][p] > 0 for p in defaults.PARTS)
+    assert sum(result["ms"].values()) == pytest.approx(result["step_ms"])
+    assert sum(result["share"].values()) == pytest.approx(1.0)
+    summary = defaults.breakdown_summary([result, {**result, "threads": 2}])
+    assert [s["threads"] for s in summary] == [1, 2]
+    assert "| 1 | " in defaults.breakdown_table(summary)
+
+
+def test_table_names_the_default_thread_counts(defaults):
+    row = {"env": "Pendulum-v1", "setting": "defaults", "minisac_threads": None}
+    row |= {"sb3_threads": None, "minisac_steps_per_s": 150.0, "sb3_steps_per_s": 100.0}
+    row |= {"ratio": 1.5, "paired_ratios": [1.4, 1.6], "cpu_ratio": 1.2, "paired_cpu_ratios": []}
+    text = defaults.table([row], {"minisac": 2, "sb3": 4})
+    assert "| Pendulum-v1 | defaults | 2 (default) | 4 (default) | 150.0 | 100.0 |" in text
+    assert "1.50× (1.40–1.60) | 1.20×  |" in text
