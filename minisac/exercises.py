@@ -106,7 +106,7 @@ def build_notebook(solution_path: Path) -> nbformat.NotebookNode:
     """The exercise version of one solution notebook (in memory)."""
     nb = nbformat.read(solution_path, as_version=4)
     stub = copy.deepcopy(nb)
-    stub.metadata.pop("jupytext", None)  # a released sheet is a plain notebook, not paired with a .py
+    stub.metadata.pop("jupytext", None)  # a released sheet is plain, not paired with a .py
     seen: set[str] = set()
     for index, cell in enumerate(stub.cells):
         cell.metadata.pop("lines_to_next_cell", None)  # jupytext's layout hint for the .py source
