@@ -6,12 +6,13 @@ bit-identical only on the same CPU, software and thread count, so :func:`machine
 all of them in the run's ``config.json``; a reader can then tell whether a difference is a bug
 or the machine.
 
-Threads: one training process gains from a second torch thread (measured on HumanoidStandup-v5
-and Pendulum-v1, see README), and little is left to gain far beyond: torch splits an elementwise
-operation into chunks of at least 32768 elements, so the update's (256, 256) activations use at
-most two threads. :func:`default_threads` is the CPUs this process may use, capped at
-:data:`THREADS_CAP`. The command line's ``--threads`` overrides it; sweeps and the notebooks
-stay single-threaded (``TrainConfig.torch_threads`` defaults to 1).
+Threads: one training process gains from a second torch thread on a free machine (README,
+"Threads at the defaults"); more than two was not measured. :func:`default_threads` is the CPUs
+this process may use, capped at :data:`THREADS_CAP`, unless ``OMP_NUM_THREADS`` says otherwise.
+The command line's ``--threads`` overrides it; sweeps and the notebooks stay single-threaded
+(``TrainConfig.torch_threads`` defaults to 1). On CPUs shared with other busy jobs two threads
+are much slower than one (OpenMP's waiting thread spins): pass ``--threads 1`` there, as
+``make test`` does with ``OMP_NUM_THREADS=1``.
 """
 
 from __future__ import annotations
