@@ -1,0 +1,96 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 08 · The capstone: your own SAC learns Pendulum
+#
+# So far you wrote SAC's equations and minisac held the rest: the networks, the losses as
+# functions of networks, the replay buffer, the training loop. In the capstone sheet
+# (`exercises/05_capstone.ipynb`) you write all of it, and then **your** agent — made only of
+# your code — learns to swing a pendulum up. This page says what you will build, how the sheet
+# checks it, and what "it learned" will mean.
+#
+# Open the sheet next to this page. Work top to bottom: each piece has a check cell that tries
+# it on seeded inputs and, when it is wrong, names the mistake that most likely explains it.
+
+# %%
+import matplotlib.pyplot as plt
+import numpy as np
+
+from minisac.check import stage4
+from minisac.exercises import ROOT
+from minisac.runio import read_csv
+
+# %% [markdown]
+# ## 1. The pieces
+#
+# | § | piece | what the check tries, and the mistakes it names |
+# |---|---|---|
+# | 1 | `to_env_bounds` | asymmetric bounds: `a · high`, a missing ½, clipping instead of mapping |
+# | 2 | `GaussianActor` | μ(s) and log σ(s) both state-dependent; huge inputs must keep log σ in [−5, 2] (the clamp); gradients by value |
+# | 3 | `TwinQ` | two independent critics on concat(s, a), shape (2, B); one network used twice, a shared trunk, the action left out |
+# | 4 | `critic_loss` | value and gradient; a truncation treated as termination, a target not detached, max instead of min |
+# | 5 | `actor_loss` | the gradient through Q(s, ã): `.sample()` instead of `.rsample()`, the sign, max instead of min |
+# | 6 | `temperature_loss` | only log α may get a gradient; the sign, α instead of log α |
+# | 7 | `polyak_update` | τ the wrong way round, a hard copy |
+# | 8 | `ReplayBuffer` | terminated and truncated apart, each transition's own final observation, a ring, the rng it is given |
+# | 9 | `evaluate`, `train` | scripted environments watch the loop: evaluation with a sampled action, updates before the warm-up ends, the action not mapped, the flags merged |
+# | 10 | `Agent` | one update by value: α = exp(log α), the critic → actor → temperature → Polyak order |
+# | 11 | `run_capstone` | the pieces again, a probe run, no minisac agent code, then the learning run |
+#
+# Why the clamp on log σ: the actor's loss holds $\alpha\log\pi(\tilde a\mid s) \approx
+# -\alpha\log\sigma$; a head that drives log σ to −50 makes that term +50α and the loss explodes,
+# while log σ = +50 overflows `exp` to inf. Clamping to [−5, 2] keeps σ in [0.0067, 7.39].
+
+# %%
+low, high = stage4.LOG_STD_MIN, stage4.LOG_STD_MAX
+print(f"log σ in [{low:g}, {high:g}]  ->  σ in [{np.exp(low):.4f}, {np.exp(high):.2f}]")
+
+# %% [markdown]
+# ## 2. What "it learned" means
+#
+# The last check trains your agent for 6000 steps on `Pendulum-v1` with the settings of the
+# shipped minisac run `results/pendulum_sac_s0`: 256 × 256 networks, Adam at 3·10⁻⁴, batch 256,
+# γ = 0.99, τ = 0.005, α learned from 1, 1000 random warm-up steps, and every 2000 steps a
+# deterministic evaluation of 10 episodes. It passes when the last evaluation reaches the
+# threshold below. Random torques score about −1200; a pendulum swung up and held from every
+# start scores about −150.
+
+# %%
+run = read_csv(ROOT / "results" / "pendulum_sac_s0" / "eval.csv")
+steps, returns = run["step"].astype(int), run["mean_return"]
+print(f"pass threshold after {stage4.CAPSTONE_STEPS} steps: {stage4.CAPSTONE_THRESHOLD:.0f}")
+for step, value in zip(steps[:3], returns[:3], strict=True):
+    print(f"minisac, seed 0, {step:>5} steps: {value:7.0f}")
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.plot(steps, returns, "o-", color="0.5", label="minisac (results/pendulum_sac_s0)")
+ax.axhline(stage4.CAPSTONE_THRESHOLD, color="C3", ls=":", label="capstone threshold")
+ax.axvline(stage4.CAPSTONE_STEPS, color="C0", ls="--", label="capstone budget (steps)")
+ax.set(xlabel="environment steps", ylabel="mean evaluation return", ylim=(-1800, 0))
+ax.legend(loc="lower right")
+plt.show()
+
+# %% [markdown]
+# The threshold leaves room: minisac's own runs with these settings scored between −578 and −196
+# at 6000 steps, and the sheet's solution passed on every seed measured (`MEASURED` in
+# `tests/test_capstone.py`). An agent that has not learned stays near −1200. So a miss means a
+# bug, not bad luck, and the check says where to look. In the sheet the same plot is drawn live,
+# your evaluations appearing beside the shipped curve as they come in; the run takes about two
+# minutes on a laptop CPU.
+#
+# ## 3. Graded like the other sheets
+#
+# Every piece is graded on its own, on fresh random inputs; the capstone exercise declares its
+# own budget in its cell metadata (`"timeout": 600, "seeds": 1`), and the grader checks, by
+# reading your code and by watching it run, that no `minisac.sac`, `minisac.train`,
+# `minisac.nets` or `minisac.losses` object is used. `minisac.distributions` is allowed: you
+# wrote its pieces in exercise 01.
+#
+# When you are done you have written every line of a working SAC except the environment.
