@@ -387,3 +387,7 @@ EXERCISES = {"sac_update", "relabel_future", "soft_returns"}
 
 def test_solution_notebook_passes_every_check_and_stub_fails_each():
     assert_solution_passes_and_stub_fails(SOLUTION, EXERCISES)
+
+
+def test_every_exercise_states_its_contract():
+    assert set(checks.STUB_DOCSTRINGS) == {"sac_update", "relabel_future", "soft_returns"}

@@ -57,11 +57,11 @@ STUB_DOCSTRINGS = {
     ),
     "reparameterised_sample": (
         "u = loc + exp(log_std) · ε with ε ~ N(0, I), shape (*sample_shape, *loc.shape).\n\n"
-        "ε is drawn fresh from torch's global generator (torch.randn or .rsample()), in loc's\n"
-        "dtype. Gradients flow from u to loc and log_std. The inputs are not modified."
+        "ε is drawn fresh from torch's global generator (torch.randn or .rsample()). Gradients\n"
+        "flow from u to loc and log_std. The inputs are not modified."
     ),
     "tanh_log_jacobian": (
-        "log(1 − tanh(u)²) elementwise, same shape and dtype as u.\n\n"
+        "log(1 − tanh(u)²) elementwise, same shape as u.\n\n"
         "Finite, value and gradient, for every float32 u with |u| ≤ 1e30 (tanh(u) rounds to\n"
         "±1 from |u| ≈ 9 on); within 1e-6 of the exact value in float64. u is not modified."
     ),
@@ -280,7 +280,7 @@ def check_gaussian_log_prob(fn: Callable, seed: int = 0) -> None:
         expected_grads,
         inputs=inputs,
         atol=1e-6,
-        rtol=1e-7,
+        rtol=0.0,
         mistakes=mistakes,
         grad_mistakes=grad_mistakes,
         hint="log N(x; μ, σ) = Σ_j [−½((x_j − μ_j)/σ_j)² − log σ_j − ½ log(2π)], σ = exp(log_std).",
@@ -299,7 +299,7 @@ def check_gaussian_log_prob(fn: Callable, seed: int = 0) -> None:
         expected_grads_b,
         inputs=f"x of shape {_fmt_shape(shape)} with mean and log_std of shape ({d},)",
         atol=1e-6,
-        rtol=1e-7,
+        rtol=0.0,
         hint="let broadcasting do the work: no loops, no reshapes of mean or log_std.",
     )
     passed(name, "it matches minisac.distributions.gaussian_log_prob, value and gradients")
@@ -563,7 +563,7 @@ def check_tanh_log_jacobian(fn: Callable, seed: int = 0) -> None:
         expected_grads,
         inputs=f"u of shape {_fmt_shape(shape)} with |u| ≤ 4 (seed {seed})",
         atol=1e-6,
-        rtol=1e-7,
+        rtol=0.0,
         mistakes=mistakes,
         grad_mistakes=grad_mistakes,
         hint="1 − tanh(u)² = 4e^(−2u) / (1 + e^(−2u))²; take the log of that.",
@@ -737,7 +737,7 @@ def check_squashed_log_prob(fn: Callable, seed: int = 0) -> None:
         expected_grads,
         inputs=inputs,
         atol=1e-6,
-        rtol=1e-7,
+        rtol=0.0,
         mistakes=mistakes,
         grad_mistakes=grad_mistakes,
         hint="log π(a) = gaussian_log_prob(u, loc, log_std) − tanh_log_jacobian(u).sum(-1).",
@@ -752,7 +752,7 @@ def check_squashed_log_prob(fn: Callable, seed: int = 0) -> None:
         expected_partials,
         inputs=f"u, loc and log_std as three independent inputs of shape {_fmt_shape(shape)}",
         atol=1e-6,
-        rtol=1e-7,
+        rtol=0.0,
     )
     _check_squashed_float32(name, fn)
     passed(name, "it matches the TanhNormal density, value and gradients, finite for |u| ≤ 100")

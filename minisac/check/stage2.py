@@ -58,27 +58,30 @@ __all__ = [
 STUB_DOCSTRINGS = {
     "soft_bellman_target": (
         "y = r + γ (1 − terminated) Σ_a' π(a'|s') [min_i Q̄_i(s', a') − α log π(a'|s')], shape "
-        "(B,).\n\nfloat64 throughout, within 1e-8. A truncated transition still bootstraps. No "
-        "gradient flows from y into next_q, the policy or α. The inputs are not modified."
+        "(B,).\n\nfloat64 throughout, compared at 1e-8 (absolute and relative). A truncated\n"
+        "transition still bootstraps. No gradient flows from y into next_q, the policy or α.\n"
+        "The inputs are not modified."
     ),
     "critic_loss": (
         "½ Σ_i mean_B (Q_i(s, a) − y)², a scalar; the gradient flows only into q_all.\n\n"
-        "float64 throughout, value and gradient within 1e-8. The inputs are not modified."
+        "float64 throughout, value and gradient compared at 1e-8 (absolute and relative).\n"
+        "The inputs are not modified."
     ),
     "polyak_update": (
         "θ̄ ← (1 − τ) θ̄ + τ θ for every parameter, in place, without autograd.\n\n"
-        "Every parameter, biases included; the target's parameters stay the same tensor objects; "
-        "the source is not modified. Returns None."
+        "Every parameter, biases included; the target's parameters stay the same tensor\n"
+        "objects; the source is not modified. Returns None."
     ),
     "actor_loss": (
         "mean_B Σ_a π(a|s) [α log π(a|s) − min_i Q_i(s, a)], a scalar; α is detached.\n\n"
-        "float64, value and gradient (through both probs and log_probs) within 1e-8. The inputs "
-        "are not modified."
+        "float64, value and gradient (through both probs and log_probs) compared at 1e-8\n"
+        "(absolute and relative). The inputs are not modified."
     ),
     "temperature_loss": (
         "−log α · mean_B[Σ_a π log π + H̄], a scalar; the gradient flows only into log_alpha.\n\n"
-        "The α-form −α · mean_B[Σ_a π log π + H̄] (CleanRL's) is accepted too: the same minimum,\n"
-        "a gradient α times the log-α form's. float64, within 1e-8. The inputs are not modified."
+        "The α-form −α · mean_B[Σ_a π log π + H̄] (CleanRL's) is accepted too: the same\n"
+        "minimum, a gradient α times the log-α form's. float64, compared at 1e-8 (absolute and\n"
+        "relative). The inputs are not modified."
     ),
 }
 

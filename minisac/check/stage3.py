@@ -54,12 +54,34 @@ from minisac.check import (
 )
 from minisac.nets import GaussianActor, TwinQ, frozen, target_copy
 
-__all__ = ["check_relabel_future", "check_sac_update", "check_soft_returns"]
+__all__ = ["STUB_DOCSTRINGS", "check_relabel_future", "check_sac_update", "check_soft_returns"]
 
 REFERENCES = {
     "sac_update": ["minisac.sac.SAC", "minisac.sac.SAC.update"],
     "relabel_future": ["minisac.her.relabel_future", "minisac.buffer.ReplayBuffer._relabel"],
     "soft_returns": ["minisac.analysis.soft_returns"],
+}
+
+# The contract of each exercise: what its stub's docstring states, and what its check tests.
+STUB_DOCSTRINGS = {
+    "sac_update": (
+        "One SAC update: critic -> actor -> temperature -> Polyak. Returns the three losses.\n\n"
+        "Each step is optimizer.zero_grad(), loss.backward(), optimizer.step(); the parameters\n"
+        "may hold a previous update's gradients. Draw a' ~ π(·|s') first, then ã ~ π(·|s). In\n"
+        "the actor step the critic must not move; any of these keeps it still: Q(s, ã) inside\n"
+        "frozen(critic), or between critic.requires_grad_(False) and (True), or letting the\n"
+        "gradient reach critic's .grad, which critic_optimizer.zero_grad() clears before the\n"
+        "critic's next backward(). Losses and every parameter compared in float64."
+    ),
+    "relabel_future": (
+        "HER 'future': new goal ag[e, t'+1] with t' in t … L_e − 1, w.p. k/(k+1); new reward.\n\n"
+        "Returns new arrays (desired_goal (B, g), reward (B,)), compared at 1e-10; batch and\n"
+        "the other inputs are not modified."
+    ),
+    "soft_returns": (
+        "G_t = r_t + γ [G_{t+1} − α log π(a_{t+1}|s_{t+1})], shape (T,); bootstrap = V̂(s_T).\n\n"
+        "float64, compared at 1e-9; rewards and log_probs are not modified."
+    ),
 }
 
 # (terminated, truncated) for the first rows of every random batch: each combination appears.

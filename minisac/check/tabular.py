@@ -94,6 +94,8 @@ def check_soft_policy_improvement(fn: Callable, seed: int = 0) -> None:
         got,
         expected,
         inputs=f"Q of shape {Q.shape} (seed {seed}), alpha={alpha}",
+        atol=1e-6,
+        rtol=0.0,
         mistakes=mistakes,
         hint="pi[s, a] = exp(Q[s, a] / alpha) / sum_b exp(Q[s, b] / alpha).",
     )
@@ -106,7 +108,14 @@ def check_soft_policy_improvement(fn: Callable, seed: int = 0) -> None:
             f"{name}: for Q = {_Q_BIG.tolist()} and alpha = {_ALPHA_SMALL} your policy contains "
             f"NaN or inf.\nLikely mistake: {_nonfinite_rows_cause(~np.isfinite(got_big).all(1))}."
         )
-    compare(name, got_big, expected_big, inputs=f"a huge Q with alpha = {_ALPHA_SMALL}")
+    compare(
+        name,
+        got_big,
+        expected_big,
+        inputs=f"a huge Q with alpha = {_ALPHA_SMALL}",
+        atol=1e-6,
+        rtol=0.0,
+    )
     passed(name, "the policy is softmax(Q / alpha), and it is stable for tiny alpha")
 
 
@@ -153,6 +162,8 @@ def check_soft_bellman_backup(fn: Callable, seed: int = 0) -> None:
         got,
         expected,
         inputs=f"a random MDP with S={n_states}, A={n_actions} (seed {seed}), alpha={alpha}",
+        atol=1e-6,
+        rtol=0.0,
         mistakes=mistakes,
         hint="compute V(s') = sum_a' pi(a'|s') (Q(s',a') - alpha log pi(a'|s')), then R + gamma P @ V.",
     )
