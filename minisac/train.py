@@ -63,7 +63,8 @@ if TYPE_CHECKING:
     import gymnasium as gym
     from tqdm import tqdm
 
-# The notebooks import these run-folder helpers from here; they live in minisac.runio.
+# What the notebooks import from here; find_results_dir, read_csv and snapshot_steps live in
+# minisac.runio and are re-exported for them.
 __all__ = [
     "TrainConfig",
     "evaluate",
@@ -71,7 +72,6 @@ __all__ = [
     "load_agent",
     "read_csv",
     "run_episodes",
-    "snapshot_path",
     "snapshot_steps",
     "train",
 ]
