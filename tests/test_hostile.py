@@ -288,3 +288,13 @@ def test_isolation_is_required_or_warned_about(tmp_path, monkeypatch, capsys):
         assert "ada: 5/5" in printed
     finally:
         isolation.probe.cache_clear()
+
+
+def test_isolation_is_required_by_default_in_ci(monkeypatch):
+    from minisac.grade.cli import _parser
+
+    monkeypatch.setenv("CI", "true")
+    assert _parser().parse_args(["grade", "subs"]).require_isolation
+    assert not _parser().parse_args(["grade", "subs", "--no-require-isolation"]).require_isolation
+    monkeypatch.delenv("CI")
+    assert not _parser().parse_args(["validate"]).require_isolation
