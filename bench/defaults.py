@@ -276,11 +276,70 @@ def breakdown(
         for owner, name, value in saved:
             setattr(owner, name, value)
         out.cleanup()
+    result = _window(env_id, threads, snapshots, wall, cpu)
+    result["calls"] = calls
+    return result
+
+
+def sb3_breakdown(env_id: str, warmup: int, steps: int, threads: int, seed: int = 0) -> dict:
+    """:func:`breakdown` for Stable-Baselines3 SAC at its defaults (needs SB3 installed).
+
+    Wrapped on the model: its VecEnv's ``step``, ``_sample_action`` (acting), ``train`` (one
+    gradient step; "update" below is ``train`` less its minibatch sampling),
+    ``replay_buffer.sample`` and ``_store_transition`` ("buffer_add"). The window runs from the
+    first ``train`` call's start to the last one's.
+    """
+    import gymnasium as gym
+    import torch
+    from gymnasium import spaces
+    from stable_baselines3 import SAC, HerReplayBuffer
+
+    from minisac.envs import register_robotics
+
+    register_robotics()
+    torch.set_num_threads(threads)
+    env = gym.make(env_id)
+    common = dict(learning_starts=warmup, seed=seed, device="cpu", verbose=0)
+    if isinstance(env.observation_space, spaces.Dict):
+        model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, **common)
+    else:
+        model = SAC("MlpPolicy", env, **common)
+    wall = dict.fromkeys(PARTS, 0.0)
+    cpu = dict.fromkeys(PARTS, 0.0)
+    snapshots = []
+
+    def timed(part, function, snapshot=False):
+        def wrapper(*args, **kwargs):
+            if snapshot:
+                snapshots.append((time.perf_counter(), time.process_time(), dict(wall), dict(cpu)))
+            w, c = time.perf_counter(), time.process_time()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                wall[part] += time.perf_counter() - w
+                cpu[part] += time.process_time() - c
+
+        return wrapper
+
+    model.env.step = timed("env_step", model.env.step)
+    model._sample_action = timed("act", model._sample_action)
+    model.train = timed("update", model.train, snapshot=True)
+    model.replay_buffer.sample = timed("sample", model.replay_buffer.sample)
+    model._store_transition = timed("buffer_add", model._store_transition)
+    model.learn(total_timesteps=warmup + steps)
+    return _window(env_id, threads, snapshots, wall, cpu, nested={"update": "sample"})
+
+
+def _window(env_id, threads, snapshots, wall, cpu, nested=None) -> dict:
+    """Per-step ms of each part between the first and the last snapshot (see breakdown)."""
     (w0, c0, wall0, cpu0), (w1, c1, wall1, cpu1) = snapshots[0], snapshots[-1]
     n = len(snapshots) - 1  # whole steps in the window
     window_wall, window_cpu = w1 - w0, c1 - c0
     parts_ms = {p: 1e3 * (wall1[p] - wall0[p]) / n for p in PARTS}
     parts_cpu_ms = {p: 1e3 * (cpu1[p] - cpu0[p]) / n for p in PARTS}
+    for outer, inner in (nested or {}).items():  # a part timed inside another
+        parts_ms[outer] -= parts_ms[inner]
+        parts_cpu_ms[outer] -= parts_cpu_ms[inner]
     parts_ms["other"] = 1e3 * window_wall / n - sum(parts_ms.values())
     parts_cpu_ms["other"] = 1e3 * window_cpu / n - sum(parts_cpu_ms.values())
     step_ms = 1e3 * window_wall / n
@@ -301,38 +360,52 @@ def breakdown(
 
 
 def breakdowns(
-    env_id: str, warmup: int, steps: int, threads: list[int], repeats: int, log=print
+    env_id: str,
+    warmup: int,
+    steps: int,
+    threads: list[int],
+    repeats: int,
+    log=print,
+    sb3: bool = False,
 ) -> list[dict]:
-    """:func:`breakdown` at each thread count, alternating, ``repeats`` times; per-run results."""
+    """:func:`breakdown` (and, with ``sb3``, :func:`sb3_breakdown`) at each thread count,
+    alternating, ``repeats`` times; per-run results tagged with ``library``."""
+    functions = {"minisac": breakdown} | ({"sb3": sb3_breakdown} if sb3 else {})
     runs = []
     for rep in range(repeats):
         for n in threads if rep % 2 == 0 else threads[::-1]:
-            result = breakdown(env_id, warmup, steps, n, seed=rep)
-            result["repeat"] = rep
-            runs.append(result)
-            log(f"breakdown {json.dumps(result)}")
+            for library in functions if rep % 2 == 0 else list(functions)[::-1]:
+                result = functions[library](env_id, warmup, steps, n, seed=rep)
+                result |= {"library": library, "repeat": rep}
+                runs.append(result)
+                log(f"breakdown {json.dumps(result)}")
     return runs
 
 
 def breakdown_summary(runs: list[dict]) -> list[dict]:
-    """Per thread count: the median over repeats of each part's ms per step."""
+    """Per library and thread count: the median over repeats of each part's ms per step
+    (wall and CPU)."""
     summary = []
-    for n in sorted({r["threads"] for r in runs}):
-        mine = [r for r in runs if r["threads"] == n]
+    keys = sorted({(r.get("library", "minisac"), r["threads"]) for r in runs})
+    for library, n in keys:
+        mine = [r for r in runs if r.get("library", "minisac") == library and r["threads"] == n]
         ms = {p: float(np.median([r["ms"][p] for r in mine])) for p in mine[0]["ms"]}
+        cpu_ms = {p: float(np.median([r["cpu_ms"][p] for r in mine])) for p in mine[0]["ms"]}
         step = float(np.median([r["step_ms"] for r in mine]))
+        step_cpu = float(np.median([r["step_cpu_ms"] for r in mine]))
         summary.append(
             {
                 "env": mine[0]["env"],
+                "library": library,
                 "threads": n,
                 "repeats": len(mine),
                 "step_ms": step,
+                "step_cpu_ms": step_cpu,
                 "step_ms_runs": [r["step_ms"] for r in mine],
                 "ms": ms,
+                "cpu_ms": cpu_ms,
                 "share": {p: v / step for p, v in ms.items()},
-                "cpu_per_wall": {
-                    p: float(np.median([r["cpu_per_wall"][p] or 0.0 for r in mine])) for p in ms
-                },
+                "cpu_share": {p: v / step_cpu for p, v in cpu_ms.items()},
             }
         )
     return summary
@@ -363,15 +436,21 @@ def table(rows: list[dict], defaults: dict[str, int]) -> str:
     return "\n".join(lines)
 
 
-def breakdown_table(summary: list[dict]) -> str:
+def breakdown_table(summary: list[dict], clock: str = "wall") -> str:
+    """ms per step and share of each part; ``clock`` "wall" or "cpu" (process_time)."""
     parts = [*PARTS, "other"]
+    ms, share, step = (
+        ("ms", "share", "step_ms") if clock == "wall" else ("cpu_ms", "cpu_share", "step_cpu_ms")
+    )
     lines = [
-        "| threads | ms per step | " + " | ".join(parts) + " |",
-        "|---|---|" + "---|" * len(parts),
+        f"| library | threads | {clock} ms per step | " + " | ".join(parts) + " |",
+        "|---|---|---|" + "---|" * len(parts),
     ]
     for s in summary:
-        cells = [f"{s['ms'][p]:.2f} ms ({100 * s['share'][p]:.0f} %)" for p in parts]
-        lines.append(f"| {s['threads']} | {s['step_ms']:.2f} | " + " | ".join(cells) + " |")
+        cells = [f"{s[ms][p]:.2f} ({100 * s[share][p]:.0f} %)" for p in parts]
+        lines.append(
+            f"| {s['library']} | {s['threads']} | {s[step]:.2f} | " + " | ".join(cells) + " |"
+        )
     return "\n".join(lines)
 
 
@@ -389,6 +468,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--breakdown-steps", type=int, default=1000, help="timed steps")
     parser.add_argument("--breakdown-repeats", type=int, default=2)
     parser.add_argument("--breakdown-only", action="store_true")
+    parser.add_argument("--breakdown-sb3", action="store_true", help="also break SB3's down")
     parser.add_argument("--json", default=None, help="write the results here (after each env)")
     return parser.parse_args(argv)
 
@@ -424,10 +504,12 @@ def main(argv: list[str] | None = None) -> dict:
             args.breakdown_threads,
             args.breakdown_repeats,
             log=_log,
+            sb3=args.breakdown_sb3,
         )
         record["breakdown_runs"] = runs
         record["breakdown"] = breakdown_summary(runs)
         print(breakdown_table(record["breakdown"]))
+        print(breakdown_table(record["breakdown"], "cpu"))
         save()
     if not args.breakdown_only:
         rows = settings(args.threads, defaults, reuse=not args.no_reuse)

@@ -135,7 +135,8 @@ def test_breakdown_of_a_tiny_run_adds_up(defaults):
     assert sum(result["share"].values()) == pytest.approx(1.0)
     summary = defaults.breakdown_summary([result, {**result, "threads": 2}])
     assert [s["threads"] for s in summary] == [1, 2]
-    assert "| 1 | " in defaults.breakdown_table(summary)
+    assert "| minisac | 1 | " in defaults.breakdown_table(summary)
+    assert "| minisac | 2 | " in defaults.breakdown_table(summary, "cpu")
 
 
 def test_table_names_the_default_thread_counts(defaults):
