@@ -259,7 +259,7 @@ display(
         f"entropy up: it ends at {shown(entropy[0.0], 2)} nats and the policy is nearly "
         r"deterministic. That is below the floor of the Gaussian alone ($\log\sigma \ge -5$ "
         r"gives $\tfrac12\log(2\pi e) - 5 \approx "
-        f"{shown(gaussian_floor, 2)}$): the mean has moved into tanh's saturation, where the "
+        f"{gaussian_floor:.1f}$): the mean has moved into tanh's saturation, where the "
         r"squashed density of a narrow Gaussian piles up against $\pm 1$ and "
         r"$-\log(1 - \tanh^2 u)$ makes $\log\pi$ very large — bang-bang torques, which is what "
         r"swinging a pendulum up needs. With $\alpha = 1$ the policy is the most random of the "
@@ -291,23 +291,29 @@ def target_runs(t):
 
 
 # %%
-target_rows = [r for t in TARGETS for r in eval_rows(*target_runs(t), target_entropy=t)]
-fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
-plot_bands(target_rows, group="target_entropy", ax=ax[0])
-ax[0].set_title(f"{ENV_NOTE}: evaluation return")
+def setting_panels(key, settings, runs_of, columns):
+    # The evaluation return and two progress.csv columns over training, one line per setting of
+    # `key` (its runs: runs_of(setting)), each the mean over seeds with its band. Returns the axes.
+    rows = [r for v in settings for r in eval_rows(*runs_of(v), **{key: v})]
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    plot_bands(rows, group=key, ax=ax[0])
+    ax[0].set_title(f"{ENV_NOTE}: evaluation return")
+    for k, v in enumerate(settings):
+        for a, column in zip(ax[1:], columns, strict=True):
+            plot_band(a, *stack_runs(*runs_of(v), column), f"{key}={v}", color=f"C{k}")
+    for a in ax:
+        a.set_xlabel("environment step")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    return ax
+
+
+ax = setting_panels("target_entropy", TARGETS, target_runs, ("alpha", "entropy"))
 for k, t in enumerate(TARGETS):
-    steps, values = stack_runs(*target_runs(t), "alpha")
-    plot_band(ax[1], steps, values, f"target {t}", color=f"C{k}")
-    steps, values = stack_runs(*target_runs(t), "entropy")
-    plot_band(ax[2], steps, values, f"target {t}", color=f"C{k}")
     ax[2].axhline(t, color=f"C{k}", ls=":", lw=1)
 ax[1].set_yscale("log")
 ax[1].set_title(f"{ENV_NOTE}: alpha (automatic)")
 ax[2].set_title(f"{ENV_NOTE}: entropy estimate (dotted: targets)")
-for a in ax:
-    a.set_xlabel("environment step")
-    a.grid(alpha=0.3)
-    a.legend(fontsize=7)
 plt.show()
 
 # %%
@@ -533,13 +539,14 @@ display(
 # %%
 # NBVAL_IGNORE_OUTPUT
 # Rollouts of the saved agents: the table's last digits differ between CPUs (the 0.05 / g=12
-# entry printed -414.5 on an Intel AVX-512 CPU and -414.3 on an AMD AVX2 one). The claims are
-# checked below it, and the numbers in the text are printed by `stable`.
-# Spread of one of these means (3 seeds x 5 episodes), measured on the shipped snapshots:
-# 0.21 between an Intel AVX-512 and an AMD AVX2 CPU, at most 0.47 under the numeric
-# profiles of tools/portability.py on the AMD one (one episode of 15 moved by up to 7);
-# every other mean moved by less than 0.001.
-# Against eval.csv at g = 10 they moved by at most 6e-4: RUN_TOLERANCE allows 10x that.
+# entry printed -414.5 on an Intel AVX-512 CPU, -414.3 on an AMD AVX2 one and -414.8 there under
+# MKL_CBWR=COMPATIBLE). The claims are checked below it, and the numbers in the text are
+# printed by `stable`.
+# ROBUST_SPREAD: the spread of one of these means (3 seeds x 5 episodes), measured on the shipped
+# snapshots: 0.21 between an Intel AVX-512 and an AMD AVX2 CPU, at most 0.47 under the numeric
+# profiles of tools/portability.py on the AMD one (one episode of 15 moved by up to 7); every
+# other mean moved by less than 0.001. Against eval.csv at g = 10 the means moved by at most
+# 6e-4: RUN_TOLERANCE allows ten times that.
 ROBUST_SPREAD = 0.5
 RUN_TOLERANCE = 0.01
 CONDITIONS = {
@@ -654,22 +661,10 @@ def tau_runs(t):
 
 
 # %%
-tau_rows = [r for t in TAUS for r in eval_rows(*tau_runs(t), tau=t)]
-fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
-plot_bands(tau_rows, group="tau", ax=ax[0])
-ax[0].set_title(f"{ENV_NOTE}: evaluation return")
-for k, t in enumerate(TAUS):
-    steps, values = stack_runs(*tau_runs(t), "q_mean")
-    plot_band(ax[1], steps, values, f"tau={t}", color=f"C{k}")
-    steps, values = stack_runs(*tau_runs(t), "q_loss")
-    plot_band(ax[2], steps, values, f"tau={t}", color=f"C{k}")
+ax = setting_panels("tau", TAUS, tau_runs, ("q_mean", "q_loss"))
 ax[1].set_title(f"{ENV_NOTE}: mean Q(s, a) on the batches")
 ax[2].set_yscale("log")
 ax[2].set_title(f"{ENV_NOTE}: critic loss")
-for a in ax:
-    a.set_xlabel("environment step")
-    a.grid(alpha=0.3)
-    a.legend(fontsize=7)
 plt.show()
 
 # %%
