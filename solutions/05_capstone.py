@@ -507,6 +507,54 @@ check.check_agent(Agent)
 
 
 # %% [markdown]
+# ## 11. Your SAC learns Pendulum
+#
+# Put it together: make two environments with `make_env()` (one to train on, one to evaluate
+# on), build your agent and buffer (capacity `steps`) for them, seeding torch with `seed` first
+# (so the networks' initial weights come from it), and train with `LEARNING_STARTS`,
+# batch size 256, `EVAL_EVERY` and `EVAL_EPISODES` — the settings of the shipped minisac run
+# `results/pendulum_sac_s0` (256 × 256 networks, Adam 3·10⁻⁴, γ = 0.99, τ = 0.005, α learned
+# from 1, target entropy −1). Return `(agent, evaluations)`.
+#
+# The check first re-runs the check of every piece your function uses (a piece you edited since
+# its check ran is caught here), then watches a short run on a test environment to make sure
+# nothing from `minisac.sac`, `minisac.train`, `minisac.nets` or `minisac.losses` is used, and
+# then trains your agent for 6000 steps on `Pendulum-v1`, drawing its evaluations live beside the
+# shipped run. It passes when the last deterministic evaluation (10 episodes) is at least −800:
+# minisac's own runs with these settings score between −578 and −196 by then, and random torques
+# about −1200.
+
+
+# %% minisac={"exercise": "run_capstone", "points": 5, "seeds": 1, "timeout": 600}
+def run_capstone(make_env, steps: int, seed: int = 0, on_eval=None):
+    """Your agent, trained ``steps`` steps on ``make_env()``; returns (agent, evaluations)."""
+    ### BEGIN SOLUTION
+    env, eval_env = make_env(), make_env()  # one to train on, one to evaluate on
+    torch.manual_seed(seed)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    agent = Agent(obs_dim, act_dim)
+    buffer = ReplayBuffer(obs_dim, act_dim, capacity=steps)
+    evaluations = train(
+        env,
+        eval_env,
+        agent,
+        buffer,
+        steps=steps,
+        learning_starts=LEARNING_STARTS,
+        batch_size=256,
+        eval_every=EVAL_EVERY,
+        eval_episodes=EVAL_EPISODES,
+        seed=seed,
+        on_eval=on_eval,
+    )
+    return agent, evaluations
+    ### END SOLUTION
+
+
+# %% minisac={"check": "run_capstone"}
+check.check_run_capstone(run_capstone)
+
+# %% [markdown]
 # ## What you built
 #
 # Every line of a working SAC except the environment: the bounds map, the squashed-Gaussian actor

@@ -1536,8 +1536,13 @@ def _probe(exercise: str, fn: Callable, seed: int) -> Any:
     references watches it; the call recording here covers the notebook.) Returns the agent.
     """
     factory = _ProbeFactory(seed, _LEARNING_STARTS)
-    with _calls_into(FORBIDDEN_MODULES) as called, _seeded(seed):
-        result = call_student(fn, factory, steps=_LEARNING_STARTS + 5, seed=seed, exercise=exercise)
+    try:
+        with _calls_into(FORBIDDEN_MODULES) as called, _seeded(seed):
+            result = call_student(
+                fn, factory, steps=_LEARNING_STARTS + 5, seed=seed, exercise=exercise
+            )
+    except CheckFailed as err:  # the probe env's own message, raised inside the student's loop
+        raise CheckFailed(str(err).split("your function raised CheckFailed: ")[-1]) from None
     if not isinstance(result, tuple) or len(result) != 2:
         raise CheckFailed(f"{exercise}: return (agent, evaluations), got {type(result).__name__}.")
     used = sorted(set(called)) or forbidden_objects(result[0])
