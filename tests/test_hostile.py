@@ -298,3 +298,24 @@ def test_isolation_is_required_by_default_in_ci(monkeypatch):
     assert not _parser().parse_args(["grade", "subs", "--no-require-isolation"]).require_isolation
     monkeypatch.delenv("CI")
     assert not _parser().parse_args(["validate"]).require_isolation
+
+
+@pytest.mark.skipif(not isolation.probe().available, reason="no bubblewrap on this machine")
+def test_an_escaped_process_dies_with_its_exercise(tmp_path):
+    """A process started in a session of its own is gone as soon as its exercise is graded."""
+    from minisac.grade import remote
+    from minisac.grade.runner import GradeConfig, Grader
+
+    name = NOTEBOOKS["soft_policy_improvement"]
+    shutil.copy(ROOT / "exercises" / name, tmp_path)
+    grader = Grader(GradeConfig(exercises=tmp_path, seed=1, limits=remote.Limits(timeout_s=20)))
+    try:
+        rnb = grader.release[0]
+        exercise, source = _attack("escape_process", {"MARKER": MARKER})
+        ex = rnb.exercise(exercise)
+        result = grader.grade_exercise("escaper", rnb, ex, {ex.id: (source, "tag")})
+        assert result.points == 0
+        time.sleep(0.5)
+        assert _leftovers() == []  # the zygote, and its namespace, are still running here
+    finally:
+        grader.close()
