@@ -930,30 +930,8 @@ def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
             f"{name}: your estimate is about n_samples = {n} times the entropy for {inputs}.\n"
             "Likely mistake: you summed −log π over the samples instead of averaging."
         )
-    gaussian_entropy = D.gaussian_entropy(log_std.exp())
     try:
-        compare(
-            name,
-            got,
-            exact,
-            inputs=inputs,
-            atol=tol["value"],
-            rtol=0.0,
-            mistakes={
-                "the sign is flipped: the entropy is H = −E[log π(a)]": -exact,
-                "this is the entropy of the pre-tanh Gaussian (closed form, or log π without the "
-                "tanh correction); squashing lowers it: H(a) = H(u) + E[Σ_j log(1 − tanh(u_j)²)]": (
-                    gaussian_entropy
-                ),
-                "the tanh correction has the wrong sign: the squashed entropy can only be LOWER "
-                "than the Gaussian's": 2 * gaussian_entropy - exact,
-            },
-            hint=(
-                "draw u = loc + σ·ε with ε of shape (n_samples, *loc.shape), compute log π of "
-                "a = tanh(u) from u, and return −log π averaged over dimension 0. An estimate "
-                "from only a few samples would also miss by this much."
-            ),
-        )
+        _compare_entropy_value(name, got, exact, log_std, tol["value"], inputs)
     except CheckFailed as err:
         if "Likely mistake" not in str(err):  # no known formula mistake: the sample count?
             _check_entropy_spread(name, fn, loc, log_std, seed)
@@ -964,6 +942,33 @@ def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
         name,
         f"within {tol['value']:.3f} nats of the exact entropy, its gradient within "
         f"{max(tol['loc'], tol['log_std']):.3f} of the exact gradient, with n_samples samples",
+    )
+
+
+def _compare_entropy_value(name, got, exact, log_std, tol: float, inputs: str) -> None:
+    """The estimate against the exact entropy, naming the known formula mistakes."""
+    gaussian_entropy = D.gaussian_entropy(log_std.exp())
+    compare(
+        name,
+        got,
+        exact,
+        inputs=inputs,
+        atol=tol,
+        rtol=0.0,
+        mistakes={
+            "the sign is flipped: the entropy is H = −E[log π(a)]": -exact,
+            "this is the entropy of the pre-tanh Gaussian (closed form, or log π without the "
+            "tanh correction); squashing lowers it: H(a) = H(u) + E[Σ_j log(1 − tanh(u_j)²)]": (
+                gaussian_entropy
+            ),
+            "the tanh correction has the wrong sign: the squashed entropy can only be LOWER "
+            "than the Gaussian's": 2 * gaussian_entropy - exact,
+        },
+        hint=(
+            "draw u = loc + σ·ε with ε of shape (n_samples, *loc.shape), compute log π of "
+            "a = tanh(u) from u, and return −log π averaged over dimension 0. An estimate "
+            "from only a few samples would also miss by this much."
+        ),
     )
 
 
