@@ -454,6 +454,30 @@ def breakdown_table(summary: list[dict], clock: str = "wall") -> str:
     return "\n".join(lines)
 
 
+def readme_table(record: dict) -> str:
+    """One row per environment: each setting's steps/s of both and the ratio (README's form)."""
+    defaults = record["default_threads"]
+    names = list(dict.fromkeys(r["setting"] for r in record["rows"]))
+    head = ["env"]
+    for name in names:
+        if name == "defaults":
+            name = f"defaults (minisac {defaults['minisac']}, SB3 {defaults['sb3']} threads)"
+        head += [f"{name}: minisac", "SB3", "ratio"]
+    lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for env_id in dict.fromkeys(r["env"] for r in record["rows"]):
+        cells = [env_id + (" (HER)" if env_id in GOAL_ENVS else "")]
+        for name in names:
+            r = next(r for r in record["rows"] if r["env"] == env_id and r["setting"] == name)
+            ratio = f"{r['ratio']:.2f}×"
+            if len(r["paired_ratios"]) > 1:
+                ratio += f" {spread(r['paired_ratios'])}"
+            if r.get("same_as"):
+                ratio += " (the defaults runs)"
+            cells += [f"{r['minisac_steps_per_s']:.1f}", f"{r['sb3_steps_per_s']:.1f}", ratio]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", nargs="+", default=ENVS)
@@ -470,6 +494,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--breakdown-only", action="store_true")
     parser.add_argument("--breakdown-sb3", action="store_true", help="also break SB3's down")
     parser.add_argument("--json", default=None, help="write the results here (after each env)")
+    parser.add_argument("--report", nargs="+", default=None, help="only print these JSONs' tables")
     return parser.parse_args(argv)
 
 
@@ -477,6 +502,17 @@ def main(argv: list[str] | None = None) -> dict:
     from minisac.machine import machine_info
 
     args = parse_args(argv)
+    if args.report:
+        for path in args.report:
+            record = json.loads(Path(path).read_text())
+            load = record["load_average_at_start"][0]
+            print(f"{path}: {record['command']}, {record['date_utc']} UTC, load {load:.1f}")
+            if record["rows"]:
+                print(readme_table(record))
+            if record.get("breakdown"):
+                print(breakdown_table(record["breakdown"]))
+                print(breakdown_table(record["breakdown"], "cpu"))
+        return {}
     env = child_environment()
     defaults = default_thread_counts(env)
     record = {

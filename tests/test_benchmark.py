@@ -146,3 +146,30 @@ def test_table_names_the_default_thread_counts(defaults):
     text = defaults.table([row], {"minisac": 2, "sb3": 4})
     assert "| Pendulum-v1 | defaults | 2 (default) | 4 (default) | 150.0 | 100.0 |" in text
     assert "1.50× (1.40–1.60) | 1.20×  |" in text
+
+
+def test_readme_table_has_one_row_per_env(defaults):
+    def row(env, setting, ratio, same=False):
+        r = {"env": env, "setting": setting, "minisac_steps_per_s": 10.0 * ratio}
+        r |= {"sb3_steps_per_s": 10.0, "ratio": ratio, "paired_ratios": [ratio, ratio + 0.1]}
+        return r | ({"same_as": "defaults"} if same else {})
+
+    record = {"default_threads": {"minisac": 2, "sb3": 2}, "rows": []}
+    for env in ("Pendulum-v1", "PointMaze_UMaze-v3"):
+        record["rows"] += [row(env, "defaults", 1.5), row(env, "1 thread", 1.2)]
+        record["rows"].append(row(env, "2 threads", 1.5, same=True))
+    text = defaults.readme_table(record).splitlines()
+    assert len(text) == 4 and "defaults (minisac 2, SB3 2 threads): minisac" in text[0]
+    assert text[3].startswith("| PointMaze_UMaze-v3 (HER) | 15.0 | 10.0 | 1.50× (1.50–1.60) |")
+    assert text[3].endswith("| 1.50× (1.50–1.60) (the defaults runs) |")
+
+
+def test_report_prints_the_saved_tables(defaults, tmp_path, capsys):
+    import json
+
+    path = tmp_path / "r.json"
+    record = {"command": "python bench/defaults.py", "date_utc": "2026-12-16 22:30"}
+    record |= {"load_average_at_start": [1.5, 1.0, 1.0], "rows": []}
+    path.write_text(json.dumps(record))
+    assert defaults.main(["--report", str(path)]) == {}
+    assert "load 1.5" in capsys.readouterr().out
