@@ -47,6 +47,7 @@ from minisac.sweep import (
     RunOutcome,
     RunPlan,
     Sweep,
+    SweepError,
     execute_run,
     import_ray,
     last_eval_step,
@@ -147,12 +148,14 @@ class RunStore:
         prefix = self.fs._strip_protocol(folder).rstrip("/") + "/"  # noqa: SLF001
         return sorted(p[len(prefix) :] for p in found if not p.endswith(PARTIAL))
 
-    def download(self, name: str, dest: Path) -> None:
+    def download(self, name: str, dest: Path) -> list[str]:
         """Copy the run's folder from storage into ``dest`` (created; files overwritten)."""
         dest.mkdir(parents=True, exist_ok=True)
-        for rel in self.files(name):
+        files = self.files(name)
+        for rel in files:
             (dest / rel).parent.mkdir(parents=True, exist_ok=True)
             self.fs.get_file(posixpath.join(self.root, name, rel), str(dest / rel))
+        return files
 
     def upload(self, src: Path, name: str, rel_paths: list[str]) -> None:
         """Copy files of ``src`` to the run's folder, in order, each one whole or not at all."""
@@ -180,7 +183,8 @@ def _stamp(path: Path) -> tuple[int, int] | None:
 
 
 class FolderSync:
-    """Copies a training run's folder to storage after each new checkpoint, and when it ends.
+    """Copies a training run's folder to storage after each new checkpoint, when ``train``
+    starts (its COMMAND.txt line), and when it ends.
 
     ``train`` writes ``checkpoint.pt`` and then ``buffer.pt`` at an episode end, each atomically,
     while the CSVs only grow (a resume truncates them to the checkpoint's step). So a copy of the
@@ -188,12 +192,21 @@ class FolderSync:
     is not older than the checkpoint. The copy goes to storage with ``checkpoint.pt`` last.
     """
 
-    def __init__(self, store: RunStore, name: str, run_dir: Path, save_buffer: bool) -> None:
+    def __init__(
+        self,
+        store: RunStore,
+        name: str,
+        run_dir: Path,
+        save_buffer: bool,
+        in_storage: tuple[str, ...] = (),
+    ) -> None:
         self.store, self.name, self.run_dir = store, name, run_dir
         self.save_buffer = save_buffer
         self.staging = run_dir.parent / f"{name}.staging"
-        self.sent: dict[str, tuple[int, int]] = {}  # file -> (size, mtime) last uploaded
-        self.sent_checkpoint = _stamp(run_dir / CHECKPOINT)
+        self.sent = {  # file -> (size, mtime) as storage has it (``in_storage``: just fetched)
+            rel: stamp for rel, stamp in self._files(run_dir).items() if rel in in_storage
+        }
+        self.sent_trigger = self._trigger()
         self._done = threading.Event()
         self._thread = threading.Thread(target=self._watch, name="folder-sync", daemon=True)
 
@@ -207,9 +220,21 @@ class FolderSync:
         while not self.push():  # the run has ended: nothing changes the folder any more
             pass
 
+    def _trigger(self) -> tuple:
+        """A new checkpoint, or a new COMMAND.txt (train has (re)started: a resume shows)."""
+        return (_stamp(self.run_dir / CHECKPOINT), _stamp(self.run_dir / "COMMAND.txt"))
+
+    @staticmethod
+    def _files(folder: Path) -> dict[str, tuple[int, int]]:
+        found = {}
+        for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+            info = path.stat()
+            found[path.relative_to(folder).as_posix()] = (info.st_size, info.st_mtime_ns)
+        return found
+
     def _watch(self) -> None:
-        while not self._done.wait(1.0):
-            if _stamp(self.run_dir / CHECKPOINT) != self.sent_checkpoint:
+        while not self._done.wait(0.5):
+            if self._trigger() != self.sent_trigger:
                 self.push()
 
     def _checkpoint_pair(self) -> tuple | None:
@@ -231,19 +256,15 @@ class FolderSync:
 
     def push(self) -> bool:
         """Send the folder's changed files to storage; False if train wrote during the copy."""
-        pair = self._stage()
-        if pair is None:
+        trigger = self._trigger()
+        if self._stage() is None:
             return False
-        changed = []
-        for path in sorted(p for p in self.staging.rglob("*") if p.is_file()):
-            rel = path.relative_to(self.staging).as_posix()
-            info = path.stat()
-            if self.sent.get(rel) != (info.st_size, info.st_mtime_ns):
-                changed.append(rel)
-                self.sent[rel] = (info.st_size, info.st_mtime_ns)
+        files = self._files(self.staging)  # copytree keeps mtimes: unchanged files compare equal
+        changed = [rel for rel, stamp in files.items() if self.sent.get(rel) != stamp]
         last = [rel for rel in (BUFFER, CHECKPOINT) if rel in changed]
         self.store.upload(self.staging, self.name, [r for r in changed if r not in last] + last)
-        self.sent_checkpoint = pair[0]
+        self.sent.update(files)
+        self.sent_trigger = trigger
         return True
 
 
@@ -251,10 +272,17 @@ class FolderSync:
 # The task and its controller
 # ----------------------------------------------------------------------------------------------
 class SweepControl:
-    """A Ray actor beside the driver: the stop level the tasks poll."""
+    """A Ray actor beside the driver: the stop level the tasks poll, and where each run is."""
 
     def __init__(self) -> None:
         self.stop_level = 0
+        self.places: dict[str, str] = {}
+
+    def started(self, name: str, where: str) -> None:
+        self.places[name] = where
+
+    def where(self, name: str) -> str:
+        return self.places.get(name, "a worker that never reported")
 
     def set_level(self, level: int) -> None:
         self.stop_level = level
@@ -275,6 +303,7 @@ def train_on_worker(
     """One run inside a Ray task: check versions, fetch the folder, train it, send it back."""
     ray = import_ray()
     where = _this_worker()
+    control.started.remote(name, where)
     check_versions(driver, f"The worker at {where}")
 
     def stop_level() -> int:
@@ -284,12 +313,12 @@ def train_on_worker(
         return RunOutcome(name, "not started", node=where)
     with tempfile.TemporaryDirectory(prefix="minisac-run-") as scratch:
         run_dir = Path(scratch) / name
-        store.download(name, run_dir)
+        fetched = tuple(store.download(name, run_dir))
         local = dataclasses.replace(config, out=str(run_dir))
         state = run_state(RunPlan(name, {}, config.seed, local))  # what storage holds now
         if state == "done":
             return RunOutcome(name, "skipped", node=where)
-        with FolderSync(store, name, run_dir, config.save_buffer):
+        with FolderSync(store, name, run_dir, config.save_buffer, fetched):
             outcome = execute_run(local, state, command, stop_level)
     if outcome.error:
         outcome.error = outcome.error.replace(str(run_dir), store.where(name))
@@ -297,8 +326,8 @@ def train_on_worker(
     return outcome
 
 
-def describe_failure(err: Exception) -> str:
-    """Ray's reason for a task that did not return, first line only."""
+def describe_failure(err: Exception, where: str) -> str:
+    """Ray's reason for a task that did not return (first line), and where it last ran."""
     ray = import_ray()
     cause = getattr(err, "cause", None)
     if isinstance(err, ray.exceptions.RayTaskError) and cause is not None:
@@ -306,8 +335,10 @@ def describe_failure(err: Exception) -> str:
     first = str(err).strip().splitlines()[0] if str(err).strip() else ""
     lost = (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)
     if isinstance(err, lost):
-        return f"worker died ({MAX_RETRIES} retries used up): {type(err).__name__}: {first}"
-    return f"Ray task failed: {type(err).__name__}: {first}"
+        return (
+            f"worker died on {where} ({MAX_RETRIES} retries used up): {type(err).__name__}: {first}"
+        )
+    return f"Ray task failed on {where}: {type(err).__name__}: {first}"
 
 
 class RayBackend:
@@ -320,7 +351,10 @@ class RayBackend:
         self.started_here = not ray.is_initialized()
         driver = versions()  # taken with the code that ray.init ships
         if self.started_here:  # a job-level runtime_env (py_modules cannot be given per task)
-            ray.init(address=address, runtime_env=runtime_env(), log_to_driver=False)
+            try:
+                ray.init(address=address, runtime_env=runtime_env(), log_to_driver=False)
+            except ConnectionError as err:
+                raise SweepError(f"cannot reach a Ray cluster at {address!r}: {err}") from None
         here = ray.get_runtime_context().get_node_id()
         near_driver = ray.util.scheduling_strategies.NodeAffinitySchedulingStrategy(here, soft=True)
         control = ray.remote(SweepControl).options(num_cpus=0, scheduling_strategy=near_driver)
@@ -344,7 +378,8 @@ class RayBackend:
         try:
             return self.ray.get(ref)
         except Exception as err:  # noqa: BLE001  (the task's worker died or it raised)
-            return RunOutcome(name, "failed", error=describe_failure(err))
+            where = self.ray.get(self.control.where.remote(name))
+            return RunOutcome(name, "failed", error=describe_failure(err, where), node=where)
 
     def request_stop(self, level: int) -> None:
         self.control.set_level.remote(max(level, STOP_AT_EPISODE_END))

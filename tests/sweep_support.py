@@ -92,6 +92,16 @@ def progress_without_time(run_dir: Path) -> list[dict]:
         return [{k: v for k, v in row.items() if k != "time_s"} for row in csv.DictReader(f)]
 
 
+def progress_steps(run_dir: Path) -> int:
+    """The step of progress.csv's last row (0: none)."""
+    path = run_dir / "progress.csv"
+    if not path.exists():
+        return 0
+    with path.open() as f:
+        steps = [int(row["step"]) for row in csv.DictReader(f)]
+    return steps[-1] if steps else 0
+
+
 def last_eval_step(run_dir: Path) -> int:
     path = run_dir / "eval.csv"
     if not path.exists():

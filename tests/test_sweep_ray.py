@@ -15,6 +15,7 @@ from sweep_support import (
     environment,
     last_eval_step,
     press_ctrl_c,
+    progress_steps,
     progress_without_time,
     resume_lines,
     run_sweep_command,
@@ -24,9 +25,10 @@ from sweep_support import (
 )
 
 from minisac.sweep import load_spec
+from minisac.sweep_ray import describe_failure
 
 try:
-    import ray  # noqa: F401
+    import ray
 except ImportError:
     pytest.skip(
         "Ray is not installed: it is an optional extra (pip install -r requirements-ray.lock); "
@@ -62,16 +64,30 @@ def cluster():
         subprocess.run([RAY, "stop", "--force"], env=environment(), capture_output=True)
 
 
-def training_workers() -> list[int]:
-    """The pids of Ray workers running a run now (Ray titles them after the task)."""
-    pids = []
-    for proc in Path("/proc").iterdir():
+def training_workers() -> dict[int, str]:
+    """Ray workers training a run now: pid -> run name (from the files the run holds open
+    in its temporary folder, ``.../minisac-run-*/<run name>/progress.csv``)."""
+    found = {}
+    for proc in Path("/proc").glob("[0-9]*"):
         try:
-            if proc.name.isdigit() and b"ray::train_on_worker" in (proc / "cmdline").read_bytes():
-                pids.append(int(proc.name))
+            if b"ray::train_on_worker" not in (proc / "cmdline").read_bytes():
+                continue
+            for fd in (proc / "fd").iterdir():
+                target = Path(os.readlink(fd))
+                if target.name == "progress.csv" and target.parent.parent.name.startswith(
+                    "minisac-run-"
+                ):
+                    found[int(proc.name)] = target.parent.name
         except OSError:
             continue
-    return pids
+    return found
+
+
+def just_checkpointed(storage: Path) -> set[str]:
+    """The runs whose first checkpoint (step 200 of 800) is their last in storage."""
+    return {
+        p.parent.name for p in storage.glob("*/checkpoint.pt") if progress_steps(p.parent) == 200
+    }
 
 
 def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
@@ -84,9 +100,22 @@ def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
     storage = tmp_path / "storage"  # not out/: the runs' files reach out/ only through it
     options = ["--backend", "ray", "--address", cluster, "--storage", storage.as_uri()]
     process = start_sweep(ray_spec, log, *options)
-    # A worker dies mid-run: Ray runs the task again, and it resumes from storage.
-    wait_for(lambda: list(storage.glob("*/checkpoint.pt")), "a checkpoint in storage")
-    os.kill(wait_for(training_workers, "a training worker")[0], signal.SIGKILL)
+    # Once every run has started (a retry would otherwise queue behind the runs not started),
+    # a worker dies just after its run's first checkpoint: Ray runs its task again, which
+    # resumes from storage with three episodes to go.
+    sweep = load_spec(ray_spec)
+    victims = wait_for(
+        lambda: (
+            storage.exists()
+            and len(list(storage.iterdir())) == len(sweep.runs)
+            and [
+                pid for pid, run in training_workers().items() if run in just_checkpointed(storage)
+            ]
+        ),
+        "a worker of the last runs, just after its first checkpoint",
+        timeout=600,
+    )
+    os.kill(victims[0], signal.SIGKILL)
     resumed = wait_for(
         lambda: [d for d in storage.iterdir() if resume_lines(d)], "a run resumed after the kill"
     )
@@ -95,7 +124,6 @@ def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
     status, delay = press_ctrl_c(process)
     print(f"two-node Ray: Ctrl-C to exit {delay:.1f} s")
     assert status == 130, log.read_text()
-    sweep = load_spec(ray_spec)
     assert any(last_eval_step(plan.run_dir) < STEPS for plan in sweep.runs), "nothing left to do"
     # The same command again finishes every run, exactly as the uninterrupted local sweep.
     assert run_sweep_command(ray_spec, log, *options) == 0, log.read_text()
@@ -104,3 +132,13 @@ def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
         local = tmp_path / "local" / plan.name
         assert progress_without_time(plan.run_dir) == progress_without_time(local), plan.name
         assert (plan.run_dir / "checkpoint.pt").exists()  # out/ holds complete run folders
+
+
+def test_a_run_whose_workers_keep_dying_fails_with_that_cause_and_the_node():
+    lost = ray.exceptions.WorkerCrashedError()
+    message = describe_failure(lost, "node 10.0.0.7 (3be944b1), pid 4242")
+    assert message.startswith(
+        "worker died on node 10.0.0.7 (3be944b1), pid 4242 (3 retries used up): "
+        "WorkerCrashedError: The worker died unexpectedly"
+    )
+    assert "already holds a run" not in message

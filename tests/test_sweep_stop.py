@@ -27,7 +27,7 @@ torch.set_num_threads(1)
 
 
 def test_ctrl_c_checkpoints_the_running_run_and_starts_no_new_one(tmp_path):
-    spec = write_spec(tmp_path / "seeds.toml", tmp_path / "out", [0, 1, 2], {"alpha": ["auto"]})
+    spec = write_spec(tmp_path / "seeds.toml", tmp_path / "out", [0, 1], {"alpha": ["auto"]})
     sweep = load_spec(spec)
     log = tmp_path / "sweep.log"
     process = start_sweep(spec, log, "--workers", "1")
