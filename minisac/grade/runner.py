@@ -323,6 +323,8 @@ class Grader:
                 places = [os.path.dirname(spec.origin)]
             for place in places:
                 real = os.path.realpath(place)
+                if real == str(_MINISAC):  # the sandbox has its own copy of minisac
+                    continue
                 if not any(real == b or real.startswith(b.rstrip("/") + "/") for b in base):
                     extra.append(real)
         return sorted(set(extra))
