@@ -24,6 +24,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import nbformat
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 
@@ -49,8 +51,19 @@ def execute_notebook(notebook: Path) -> None:
     """Execute a course notebook in place, as strict nbval will compare it."""
     env = {**os.environ, "MINISAC_RECORDING": "1", "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
     command = [BIN / "jupyter", "nbconvert", "--to", "notebook", "--execute", "--inplace"]
-    command += ["--ExecutePreprocessor.timeout=1800", notebook]
-    subprocess.run(command, check=True, env=env, cwd=notebook.parent)
+    command += ["--ExecutePreprocessor.timeout=1800", "--ExecutePreprocessor.record_timing=False"]
+    subprocess.run([*command, notebook], check=True, env=env, cwd=notebook.parent)
+    drop_timestamps(notebook)
+
+
+def drop_timestamps(notebook: Path) -> None:
+    """Remove the execution timestamps of older runs, so a diff shows only what changed."""
+    nb = nbformat.read(notebook, as_version=4)
+    stamped = [c for c in nb.cells if "execution" in c.metadata]
+    for cell in stamped:
+        del cell.metadata["execution"]
+    if stamped:
+        nbformat.write(nb, notebook)
 
 
 def main(argv: list[str] | None = None) -> int:
