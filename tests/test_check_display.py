@@ -6,6 +6,8 @@ registers :func:`minisac.check.display.show_check_failure` with ``set_custom_exc
 
 from __future__ import annotations
 
+import importlib
+
 import pytest
 
 pytest.importorskip("IPython")
@@ -18,7 +20,13 @@ SETUP = "import numpy as np\nimport minisac.check.stage4 as check\n"
 @pytest.fixture(scope="module")
 def shell():
     shell = InteractiveShell.instance(colors="nocolor")
+    # Other tests may have imported minisac.check before this shell existed (in a kernel the
+    # shell always comes first): import the display module afresh, as the kernel would.
+    import minisac.check.display
+
+    importlib.reload(minisac.check.display)
     assert shell.run_cell(SETUP).success
+    assert shell.custom_exceptions == (minisac.check.CheckFailed,)
     yield shell
     shell.set_custom_exc((), None)
     InteractiveShell.clear_instance()
