@@ -76,6 +76,16 @@ __all__ = [
 ]
 
 FORBIDDEN_MODULES = ("minisac.sac", "minisac.train", "minisac.nets", "minisac.losses")
+# What an agent built from the student's own pieces must not use (nor may run_capstone).
+_AGENT_REFERENCES = [
+    "minisac.nets.GaussianActor",
+    "minisac.nets.TwinQ",
+    "minisac.losses.soft_bellman_target",
+    "minisac.losses.critic_loss",
+    "minisac.losses.actor_loss",
+    "minisac.losses.temperature_loss",
+    "minisac.losses.polyak_update",
+]
 REFERENCES = {
     "to_env_bounds": ["minisac.distributions.ActionBounds"],
     "gaussian_actor": ["minisac.nets.GaussianActor"],
@@ -87,8 +97,14 @@ REFERENCES = {
     "replay_buffer": ["minisac.buffer.ReplayBuffer"],
     "evaluate": ["minisac.train.evaluate"],
     "train": ["minisac.train.train"],
-    "agent": ["minisac.sac.SAC"],
-    "run_capstone": ["minisac.sac.SAC", "minisac.train.train", "minisac.nets.GaussianActor"],
+    "agent": ["minisac.sac.SAC", *_AGENT_REFERENCES],
+    "run_capstone": [
+        "minisac.sac.SAC",
+        "minisac.train.train",
+        "minisac.train.evaluate",
+        "minisac.buffer.ReplayBuffer",
+        *_AGENT_REFERENCES,
+    ],
 }  # Checks whose exercise changes its arguments by contract: the grader copies the changes back.
 # (polyak_update moves its target; a buffer's sample advances its rng; the loops step the
 # scripted environments, agents and buffers, which record what happened.)
