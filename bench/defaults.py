@@ -115,13 +115,17 @@ def time_process(command: list[str], env: dict[str, str]) -> dict:
     return {"wall_s": wall, "cpu_s": cpu}
 
 
-def settings(threads: list[int], defaults: dict[str, int], reuse: bool = True) -> list[dict]:
+def settings(
+    threads: list[int], defaults: dict[str, int], reuse: bool = True, with_defaults: bool = True
+) -> list[dict]:
     """The rows of one environment: defaults first, then each equal thread count.
 
     A thread count equal to both defaults is marked ``same_as: "defaults"`` (its runs would be
-    the defaults runs again) unless ``reuse`` is false.
+    the defaults runs again) unless ``reuse`` is false or there is no defaults row.
     """
     rows = [{"setting": "defaults", "minisac_threads": None, "sb3_threads": None}]
+    if not with_defaults:
+        rows, reuse = [], False
     for n in threads:
         row = {"setting": f"{n} thread" + ("s" if n > 1 else ""), "minisac_threads": n}
         row["sb3_threads"] = n
@@ -486,6 +490,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=3, help="runs per library and setting")
     parser.add_argument("--threads", type=int, nargs="*", default=[1, 2])
     parser.add_argument("--no-reuse", action="store_true", help="rerun settings = defaults")
+    parser.add_argument("--no-defaults", action="store_true", help="only the equal threads")
     parser.add_argument("--breakdown", action="store_true", help="also break a step down")
     parser.add_argument("--breakdown-env", default="HumanoidStandup-v5")
     parser.add_argument("--breakdown-threads", type=int, nargs="+", default=[1, 2])
@@ -548,7 +553,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(breakdown_table(record["breakdown"], "cpu"))
         save()
     if not args.breakdown_only:
-        rows = settings(args.threads, defaults, reuse=not args.no_reuse)
+        rows = settings(args.threads, defaults, not args.no_reuse, not args.no_defaults)
         for env_id in args.envs:
             record["rows"] += compare(
                 env_id, args.steps, args.warmup, args.repeats, rows, env, log=_log

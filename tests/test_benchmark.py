@@ -108,6 +108,11 @@ def test_a_thread_count_equal_to_both_defaults_reuses_the_defaults_runs(defaults
     assert [r.get("same_as") for r in rows] == [None, None, "defaults"]
     assert not any("same_as" in r for r in defaults.settings([1, 2], {"minisac": 1, "sb3": 2}))
     assert not any("same_as" in r for r in defaults.settings([2], {"minisac": 2, "sb3": 2}, False))
+    only = defaults.settings([1, 2], {"minisac": 2, "sb3": 2}, with_defaults=False)
+    assert [(r["setting"], "same_as" in r) for r in only] == [
+        ("1 thread", False),
+        ("2 threads", False),
+    ]
 
 
 def test_time_process_times_a_child(defaults):
