@@ -24,10 +24,14 @@ gives medians and, in brackets, the lowest and highest ratio of runs timed back 
 ``getrusage``) instead: on a loaded machine it is the steadier figure for one-thread runs, but
 where a run has more threads it is not what the user waits for.
 
+``bench/run_defaults.sh`` runs this under the default numeric profile and under the AVX2 one
+and writes bench/results_defaults_{default,avx2}.json; ``--report FILE...`` prints their tables.
+
 ``--breakdown`` also splits one step of a real ``minisac.train.train`` run (in this process)
 into the environment step, acting, the update, sampling the minibatch, storing the transition
 and the rest, with ``time.perf_counter`` and ``time.process_time`` around each call (see
-:func:`breakdown`), at each thread count of ``--breakdown-threads``.
+:func:`breakdown`), at each thread count of ``--breakdown-threads``; ``--breakdown-sb3``
+splits SB3's step the same way (:func:`sb3_breakdown`).
 """
 
 from __future__ import annotations
