@@ -28,6 +28,11 @@ import minisac.check.tabular as check
 
 # %% minisac={"exercise": "soft_policy_improvement", "points": 2}
 def soft_policy_improvement(Q, alpha):
+    """The Boltzmann policy softmax(Q / alpha) over actions, shape (S, A), float64.
+
+    Q: float64 array (S, A); alpha > 0. Within 1e-6 of the exact policy, and finite for
+    every |Q / alpha| up to 1e6 (no overflow, no 0/0). Q is not modified.
+    """
     ### BEGIN SOLUTION
     logits = Q / alpha
     logits = logits - logits.max(axis=1, keepdims=True)  # same softmax, no overflow
@@ -50,6 +55,11 @@ check.check_soft_policy_improvement(soft_policy_improvement)
 
 # %% minisac={"exercise": "soft_bellman_backup", "points": 3}
 def soft_bellman_backup(P, R, gamma, Q, pi, alpha):
+    """One soft Bellman backup of Q for the policy pi, shape (S, A), float64.
+
+    P (S, A, S), R (S, A), Q (S, A), pi (S, A) with every pi > 0: float64 arrays, within
+    1e-6 of the exact backup. The inputs are not modified.
+    """
     ### BEGIN SOLUTION
     V_next = (pi * (Q - alpha * np.log(pi))).sum(axis=1)  # (S,)
     return R + gamma * P @ V_next  # (S, A, S) @ (S,) -> (S, A)

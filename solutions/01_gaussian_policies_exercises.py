@@ -53,7 +53,9 @@ LOG_2PI = math.log(2 * math.pi)
 def gaussian_log_prob(x, mean, log_std):
     """log N(x; mean, exp(log_std)²), summed over the last (action) dimension.
 
-    x, mean, log_std: tensors that broadcast to (*batch, d). Returns shape (*batch,).
+    x, mean, log_std: float64 tensors that broadcast to (*batch, d). Returns shape (*batch,),
+    float64, within 1e-6 of the exact value (a float32 constant for log 2π is accurate
+    enough). Gradients flow to x, mean and log_std. The inputs are not modified.
     """
     ### BEGIN SOLUTION
     std = log_std.exp()
@@ -81,7 +83,8 @@ check.check_gaussian_log_prob(gaussian_log_prob)
 def reparameterised_sample(loc, log_std, sample_shape=()):
     """u = loc + exp(log_std) · ε with ε ~ N(0, I), shape (*sample_shape, *loc.shape).
 
-    Gradients flow from u to loc and log_std.
+    ε is drawn fresh from torch's global generator (torch.randn or .rsample()). Gradients
+    flow from u to loc and log_std. The inputs are not modified.
     """
     ### BEGIN SOLUTION
     shape = (*sample_shape, *loc.shape)
@@ -106,7 +109,11 @@ check.check_reparameterised_sample(reparameterised_sample)
 
 # %% minisac={"exercise": "tanh_log_jacobian", "points": 2}
 def tanh_log_jacobian(u):
-    """log(1 − tanh(u)²) elementwise, finite for any float32 u (value and gradient)."""
+    """log(1 − tanh(u)²) elementwise, same shape as u.
+
+    Finite, value and gradient, for every float32 u with |u| ≤ 1e30 (tanh(u) rounds to
+    ±1 from |u| ≈ 9 on); within 1e-6 of the exact value in float64. u is not modified.
+    """
     ### BEGIN SOLUTION
     # log(4 e^{-2u} / (1 + e^{-2u})^2) = 2 (log 2 - u - log(1 + e^{-2u}))
     return 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
@@ -131,7 +138,9 @@ check.check_tanh_log_jacobian(tanh_log_jacobian)
 def squashed_log_prob(u, loc, log_std):
     """log π(a) for the action a = tanh(u), with u ~ N(loc, exp(log_std)²).
 
-    u, loc, log_std broadcast to (*batch, d). Returns shape (*batch,).
+    u, loc, log_std broadcast to (*batch, d). Returns shape (*batch,), within 1e-6 in
+    float64; finite, with finite gradients, in float32 for |u| ≤ 100 (where tanh(u) rounds
+    to ±1). Gradients flow to u, loc and log_std. The inputs are not modified.
     """
     ### BEGIN SOLUTION
     log_density_u = gaussian_log_prob(u, loc, log_std)  # (*batch,) log N(u)
@@ -156,7 +165,12 @@ check.check_squashed_log_prob(squashed_log_prob)
 
 # %% minisac={"exercise": "entropy_estimate", "points": 2}
 def entropy_estimate(loc, log_std, n_samples=1000):
-    """−E[log π(a)] estimated from n_samples reparameterised samples, shape loc.shape[:-1]."""
+    """−E[log π(a)] estimated from exactly n_samples reparameterised samples, shape
+    loc.shape[:-1].
+
+    Unbiased, with the spread of an n_samples average; its gradient with respect to loc and
+    log_std is an unbiased estimate of the entropy's gradient. The inputs are not modified.
+    """
     ### BEGIN SOLUTION
     u = reparameterised_sample(loc, log_std, (n_samples,))  # (n, *batch, d)
     log_probs = squashed_log_prob(u, loc, log_std)  # (n, *batch)

@@ -62,7 +62,12 @@ torch.set_num_threads(1)
 
 # %% minisac={"exercise": "soft_bellman_target", "points": 3}
 def soft_bellman_target(batch, next_q, next_probs, next_log_probs, alpha, gamma):
-    """y = r + γ (1 − terminated) Σ_a' π(a'|s') [min_i Q̄_i(s', a') − α log π(a'|s')], shape (B,)."""
+    """y = r + γ (1 − terminated) Σ_a' π(a'|s') [min_i Q̄_i(s', a') − α log π(a'|s')], shape (B,).
+
+    float64 throughout, compared at 1e-8 (absolute and relative). A truncated
+    transition still bootstraps. No gradient flows from y into next_q, the policy or α.
+    The inputs are not modified.
+    """
     ### BEGIN SOLUTION
     with torch.no_grad():
         min_next_q = next_q.min(dim=0).values  # (B, A)  clipped double-Q
@@ -93,7 +98,11 @@ check.check_soft_bellman_target(soft_bellman_target)
 
 # %% minisac={"exercise": "critic_loss", "points": 2}
 def critic_loss(q_all, action, target):
-    """½ Σ_i mean_B (Q_i(s, a) − y)², a scalar; the gradient flows only into q_all."""
+    """½ Σ_i mean_B (Q_i(s, a) − y)², a scalar; the gradient flows only into q_all.
+
+    float64 throughout, value and gradient compared at 1e-8 (absolute and relative).
+    The inputs are not modified.
+    """
     ### BEGIN SOLUTION
     rows = torch.arange(action.shape[0])
     q_sa = q_all[:, rows, action]  # (n, B)  Q_i(s_b, a_b)
@@ -120,7 +129,11 @@ check.check_critic_loss(critic_loss)
 
 # %% minisac={"exercise": "polyak_update", "points": 2}
 def polyak_update(target, source, tau):
-    """θ̄ ← (1 − τ) θ̄ + τ θ for every parameter, in place, without autograd."""
+    """θ̄ ← (1 − τ) θ̄ + τ θ for every parameter, in place, without autograd.
+
+    Every parameter, biases included; the target's parameters stay the same tensor
+    objects; the source is not modified. Returns None.
+    """
     ### BEGIN SOLUTION
     with torch.no_grad():
         for p_target, p_source in zip(target.parameters(), source.parameters()):
@@ -149,7 +162,11 @@ check.check_polyak_update(polyak_update)
 
 # %% minisac={"exercise": "actor_loss", "points": 2}
 def actor_loss(probs, log_probs, q_values, alpha):
-    """mean_B Σ_a π(a|s) [α log π(a|s) − min_i Q_i(s, a)], a scalar; α is detached."""
+    """mean_B Σ_a π(a|s) [α log π(a|s) − min_i Q_i(s, a)], a scalar; α is detached.
+
+    float64, value and gradient (through both probs and log_probs) compared at 1e-8
+    (absolute and relative). The inputs are not modified.
+    """
     ### BEGIN SOLUTION
     alpha = alpha.detach()
     min_q = q_values.min(dim=0).values  # (B, A)
@@ -179,7 +196,12 @@ check.check_actor_loss(actor_loss)
 
 # %% minisac={"exercise": "temperature_loss", "points": 2}
 def temperature_loss(log_alpha, probs, log_probs, target_entropy):
-    """−log α · mean_B[Σ_a π log π + H̄], a scalar; the gradient flows only into log_alpha."""
+    """−log α · mean_B[Σ_a π log π + H̄], a scalar; the gradient flows only into log_alpha.
+
+    The α-form −α · mean_B[Σ_a π log π + H̄] (CleanRL's) is accepted too: the same
+    minimum, a gradient α times the log-α form's. float64, compared at 1e-8 (absolute and
+    relative). The inputs are not modified.
+    """
     ### BEGIN SOLUTION
     expected_log_prob = (probs * log_probs).sum(dim=-1).detach()  # (B,)  = −H(π(·|s))
     return -(log_alpha * (expected_log_prob + target_entropy)).mean()

@@ -82,7 +82,15 @@ def sac_update(
     tau,
     target_entropy,
 ):
-    """One SAC update: critic -> actor -> temperature -> Polyak. Returns the three losses."""
+    """One SAC update: critic -> actor -> temperature -> Polyak. Returns the three losses.
+
+    Each step is optimizer.zero_grad(), loss.backward(), optimizer.step(); the parameters
+    may hold a previous update's gradients. Draw a' ~ π(·|s') first, then ã ~ π(·|s). In
+    the actor step the critic must not move; any of these keeps it still: Q(s, ã) inside
+    frozen(critic), or between critic.requires_grad_(False) and (True), or letting the
+    gradient reach the critic's .grad, which the critic optimizer's zero_grad() clears before the
+    critic's next backward(). Losses and every parameter compared in float64.
+    """
     ### BEGIN SOLUTION
     obs, next_obs = batch["obs"], batch["next_obs"]  # (B, D), (B, D)
     alpha = log_alpha.detach().exp()  # (), a constant for the critic and the actor
@@ -158,7 +166,11 @@ check.check_sac_update(sac_update)
 
 # %% minisac={"exercise": "relabel_future", "points": 3}
 def relabel_future(batch, achieved_goals, lengths, u_relabel, u_future, k, compute_reward):
-    """HER 'future': new goal ag[e, t'+1] with t' in t … L_e − 1, w.p. k/(k+1); new reward."""
+    """HER 'future': new goal ag[e, t'+1] with t' in t … L_e − 1, w.p. k/(k+1); new reward.
+
+    Returns new arrays (desired_goal (B, g), reward (B,)), compared at 1e-10; batch and
+    the other inputs are not modified.
+    """
     ### BEGIN SOLUTION
     episode, t = batch["episode"], batch["t"]  # (B,), (B,)
     relabel = u_relabel < k / (k + 1)  # (B,)  bool
@@ -203,7 +215,10 @@ check.check_relabel_future(relabel_future)
 
 # %% minisac={"exercise": "soft_returns", "points": 2}
 def soft_returns(rewards, log_probs, alpha, gamma, terminated_last, bootstrap):
-    """G_t = r_t + γ [G_{t+1} − α log π(a_{t+1}|s_{t+1})], shape (T,); bootstrap = V̂(s_T)."""
+    """G_t = r_t + γ [G_{t+1} − α log π(a_{t+1}|s_{t+1})], shape (T,); bootstrap = V̂(s_T).
+
+    float64, compared at 1e-9; rewards and log_probs are not modified.
+    """
     ### BEGIN SOLUTION
     returns = np.zeros(len(rewards))  # (T,)
     next_value = 0.0 if terminated_last else bootstrap  # V̂(s_T): nothing after a terminal state
