@@ -19,7 +19,7 @@ from minisac.check import CheckFailed
 from minisac.check import stage4 as check
 
 # Last deterministic evaluation (10 episodes) at 6000 steps, solution seeds 0, 1, ...
-MEASURED = {0: -157.1, 1: -122.7, 2: -352.4, 3: -119.5}
+MEASURED = {0: -157.1, 1: -122.7, 2: -352.4, 3: -119.5, 4: -210.4, 5: -353.3}
 
 TRUNCATION_AS_TERMINATION = {
     "critic_loss": (
