@@ -25,6 +25,8 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
+import numpy as np
+
 Formatter = str | Callable[[float], str]
 
 
@@ -69,6 +71,29 @@ def stable(value: float, spread: float, fmt: Formatter = ".3g") -> str:
                 "assert it within a tolerance instead."
             )
     return text
+
+
+def rounded(values, decimals: int, spread: float) -> np.ndarray:
+    """``np.round(values, decimals)``, checked (when recording) like :func:`stable`, elementwise.
+
+    For printing arrays of live numbers: ``print(rounded(log_probs, 4, spread=1e-6))`` prints
+    what ``print(log_probs.round(4))`` would, and refuses while recording an entry within twice
+    ``spread`` of a rounding boundary. Accepts numpy arrays, torch tensors and floats.
+    """
+    array = np.asarray(values.detach().numpy() if hasattr(values, "detach") else values)
+    x = array.astype(float)
+    if recording():
+        margin = 2.0 * spread
+        low, high = np.round(x - margin, decimals), np.round(x + margin, decimals)
+        unstable = (low != np.round(x, decimals)) | (high != np.round(x, decimals))
+        if unstable.any():
+            where = tuple(int(i) for i in np.argwhere(unstable)[0])
+            raise TooCloseToRounding(
+                f"entry {where} = {x[where]!r} rounds differently within ±{margin:.3g} (twice the "
+                f"measured spread) at {decimals} decimals: print fewer decimals, or ignore the "
+                "cell's output and assert within a tolerance instead."
+            )
+    return np.round(array, decimals)  # in the input's own dtype, as .round(decimals) would
 
 
 def significant(digits: int) -> Callable[[float], str]:

@@ -47,6 +47,7 @@ from minisac.distributions import (
     gaussian_log_prob,
     log1m_tanh_sq,
 )
+from minisac.portable import rounded, stable
 from minisac.quiz import Question, Quiz, bank_quiz
 from minisac.widgets import slider
 
@@ -82,7 +83,7 @@ plt.rcParams.update(
 # are summed over it (`minisac.distributions.gaussian_log_prob`). A check against
 # `torch.distributions`:
 
-# %%
+# %% tolerance={"exact": "15 torch normals (no vectorised path) and elementwise float32: identical under every profile (tools/portability.py --values)"}
 mu = torch.tensor([0.5, -1.0, 0.0])  # (d,) with d = 3
 sigma = torch.tensor([0.3, 1.0, 2.0])  # (d,)
 xi = torch.randn(5, 3)  # (N, d) standard normal noise
@@ -116,7 +117,7 @@ print("log π(a), torch.distributions:", torch_reference.numpy().round(4))
 # to autograd for each of the five actions above. Each row of `mu_rows` is its own leaf, so
 # autograd gives one gradient per action.
 
-# %%
+# %% tolerance={"exact": "autograd of elementwise float32 on the same 15 normals: identical under every profile (tools/portability.py --values)"}
 n_actions = actions.shape[0]
 mu_rows = mu.expand(n_actions, -1).clone().requires_grad_(True)  # (N, d)
 sigma_rows = sigma.expand(n_actions, -1).clone().requires_grad_(True)  # (N, d)
@@ -140,11 +141,14 @@ print("∂ log π / ∂σ   autograd:\n", sigma_rows.grad.numpy().round(3))
 # This is why subtracting a constant *baseline* from the return does not bias REINFORCE.
 # A Monte-Carlo check with 200 000 samples (the standard errors are below 0.01):
 
-# %%
+# %% tolerance={"abs": 1e-05}
 many = mu + sigma * torch.randn(200_000, 3)
 z_many = (many - mu) / sigma
-print("mean of ∂ log π/∂μ over samples:     ", (z_many / sigma).mean(0).numpy().round(2) + 0.0)
-print("mean of ∂ log π/∂log σ over samples: ", (z_many**2 - 1).mean(0).numpy().round(2) + 0.0)
+# torch draws 200 000 normals with vectorised kernels that differ per CPU: the samples drift by
+# up to 2.1e-6 (tools/portability.py --values, no-avx profile), so the means are printed at 2
+# decimals and checked against twice a spread of 1e-5.
+print("mean of ∂ log π/∂μ over samples:     ", rounded((z_many / sigma).mean(0), 2, 1e-5) + 0.0)
+print("mean of ∂ log π/∂log σ over samples: ", rounded((z_many**2 - 1).mean(0), 2, 1e-5) + 0.0)
 
 # %% [markdown]
 # In one dimension the whole picture fits in a figure: on the left the density with a
@@ -219,7 +223,7 @@ plt.show()
 # $f$ over the same $N$ samples, the cheap choice, which is *biased* because each sample
 # then appears inside its own baseline.
 
-# %%
+# %% tolerance={"exact": "identical to the last bit under every profile (tools/portability.py --values)"}
 SIGMA, REPEATS = 0.5, 2000
 ESTIMATORS = [
     "score function",
@@ -359,7 +363,7 @@ plt.show()
 # closed form is compared with `torch.distributions` and with a Monte-Carlo estimate
 # $-\frac1N\sum_i\log\pi(a_i)$:
 
-# %%
+# %% tolerance={"abs": 2e-05}
 print(f"{'σ':>6s} {'closed form':>12s} {'torch':>8s} {'Monte Carlo':>12s}")
 for s in [0.1, 0.242, 1.0, 3.0]:
     std = torch.tensor([s])
@@ -367,7 +371,8 @@ for s in [0.1, 0.242, 1.0, 3.0]:
     reference = torch.distributions.Normal(0.0, s).entropy().item()
     a = 0.7 + std * torch.randn(100_000, 1)
     monte_carlo = -gaussian_log_prob(a, torch.tensor([0.7]), std).mean().item()
-    print(f"{s:6.3f} {closed:12.4f} {reference:8.4f} {monte_carlo:12.3f}")
+    # the 100 000 samples drift by up to 5.7e-6 between CPUs (tools/portability.py --values)
+    print(f"{s:6.3f} {closed:12.4f} {reference:8.4f} {stable(monte_carlo, 2e-5, '12.3f')}")
 
 # %% [markdown]
 # ### 3.2 What $\tanh$ does to density and entropy

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from minisac.portable import TooCloseToRounding, significant, stable
+from minisac.portable import TooCloseToRounding, rounded, significant, stable
 
 
 def test_formats_without_checking_outside_recording(monkeypatch):
@@ -46,3 +46,14 @@ def test_a_negative_spread_is_refused():
 def test_significant_writes_no_exponent():
     assert significant(3)(30_912.4) == "30900"
     assert significant(3)(0.26249) == "0.262"
+
+
+def test_rounded_matches_numpy_and_refuses_an_entry_near_a_boundary(monkeypatch):
+    import numpy as np
+    import torch
+
+    monkeypatch.setenv("MINISAC_RECORDING", "1")
+    values = torch.tensor([0.1234, -2.5, 3.14159])
+    assert np.array_equal(rounded(values, 3, spread=1e-6), values.numpy().round(3))
+    with pytest.raises(TooCloseToRounding, match=r"entry \(1,\)"):
+        rounded(np.array([0.1, 0.12345, 0.3]), 4, spread=1e-5)
