@@ -158,11 +158,13 @@ class RunStore:
         return files
 
     def upload(self, src: Path, name: str, rel_paths: list[str]) -> None:
-        """Copy files of ``src`` to the run's folder, in order, each one whole or not at all."""
-        for rel in rel_paths:
-            remote = posixpath.join(self.root, name, rel)
+        """Copy files of ``src`` to the run's folder, each one whole or not at all: first every
+        file under a temporary name, then each renamed into place, in order."""
+        remotes = [posixpath.join(self.root, name, rel) for rel in rel_paths]
+        for rel, remote in zip(rel_paths, remotes, strict=True):
             self.fs.makedirs(posixpath.dirname(remote), exist_ok=True)
             self.fs.put_file(str(src / rel), remote + PARTIAL)
+        for remote in remotes:
             self.fs.mv(remote + PARTIAL, remote)
 
     def pull(self, sweep: Sweep) -> None:
