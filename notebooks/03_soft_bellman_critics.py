@@ -52,6 +52,7 @@ from minisac.losses import (
     temperature_loss,
 )
 from minisac.nets import DiscreteTwinQ, frozen, mlp, target_copy
+from minisac.portable import rounded, stable
 from minisac.quiz import Question, Quiz, bank_quiz
 
 torch.set_num_threads(1)
@@ -59,9 +60,19 @@ np.set_printoptions(precision=3, suppress=True)
 plt.rcParams["figure.dpi"] = 80
 
 
-def tidy(x, digits=3):
+def tidy(x, digits=3, spread=0.0):
     # Round for printing; adding 0.0 turns a rounded -0.0 into 0.0 so that printouts are stable.
-    return np.round(x, digits) + 0.0
+    # For what a network learned, `spread` is its measured drift between CPUs, and an entry that
+    # sits too near a rounding boundary is refused while the outputs are recorded.
+    return rounded(x, digits, spread) + 0.0
+
+
+# Drift between CPUs of what the small networks below learn in 1000-2000 float32 steps, measured
+# with tools/portability.py --values (largest over the numeric profiles, 2026-12-16): the
+# actor's logits 5.5e-5 (so its probabilities, p(1 - p) times that, at most 1.4e-5), the
+# temperature's 5.9e-6, the full SAC's policy 2.1e-6. The learned policies are printed at 2
+# decimals: at 3, some entry always sits within twice its spread of a rounding boundary.
+ACTOR_SPREAD, TEMPERATURE_SPREAD, SAC_SPREAD = 2e-5, 2e-5, 5e-6
 
 
 # %% [markdown]
@@ -543,7 +554,7 @@ print(f"sigma = {SIGMAS[-1]}: single critic bias {single[-1]:+.3f}, min of two {
 # critic's gradients alone.
 
 
-# %%
+# %% tolerance={"abs": 2e-05}
 def q_values_frozen(critic, obs):
     with frozen(critic):
         return critic(obs)  # (2, B, A), no gradient into the critic
@@ -568,7 +579,7 @@ for _ in range(1000):
 
 pi_actor = F.softmax(logits, dim=-1).detach().double().numpy()
 print("actor after 1000 steps:")
-print(tidy(pi_actor))
+print(tidy(pi_actor, 2, spread=ACTOR_SPREAD))
 gap = np.abs(pi_actor - pi_improved).max()
 print("max |pi_actor - softmax(Q/alpha)| below 1e-6:", gap < 1e-6)  # float32 resolution ~1e-7
 assert gap < 1e-3
@@ -622,7 +633,7 @@ plt.show()
 # $\operatorname{mean}_s \mathcal{H}\big(\operatorname{softmax}(Q(s,\cdot)/\alpha)\big) =
 # \bar{\mathcal H}$ for $\alpha$ with a root finder.
 
-# %%
+# %% tolerance={"abs": 2e-05}
 TARGET_ENTROPY = 0.6
 
 
@@ -658,8 +669,11 @@ for _ in range(1000):
     entropy_history.append(mean_entropy(log_probs.exp().detach().double().numpy()))
 
 final_alpha, final_entropy = alpha_history[-1], entropy_history[-1]
-print(f"alpha: learned {final_alpha:.4f}, root finder {alpha_star:.4f}")
-print(f"mean entropy: {final_entropy:.4f} nats (target {TARGET_ENTROPY})")
+learned = stable(final_alpha, TEMPERATURE_SPREAD, ".4f")
+print(f"alpha: learned {learned}, root finder {alpha_star:.4f}")
+print(
+    f"mean entropy: {stable(final_entropy, TEMPERATURE_SPREAD, '.4f')} nats (target {TARGET_ENTROPY})"
+)
 assert abs(final_entropy - TARGET_ENTROPY) < 5e-3
 assert abs(final_alpha - alpha_star) < 0.01 * alpha_star
 
@@ -696,7 +710,7 @@ plt.show()
 # converges, the actor is the Boltzmann policy of its own soft $Q$, which is the fixed point of
 # soft policy iteration: the soft-optimal policy $\pi^*$ of `soft_policy_iteration`.
 
-# %%
+# %% tolerance={"abs": 5e-06}
 pi_star, Q_star = tabular.soft_policy_iteration(mdp, ALPHA)
 
 
@@ -766,12 +780,14 @@ actor, critic_ac, history = train_actor_critic(mdp, ALPHA, steps=4000, seed=0)
 with torch.no_grad():
     pi_learned = F.softmax(actor(ONE_HOT), dim=-1).double().numpy()
 POLICY_TOLERANCE, Q_TOLERANCE = 0.02, 0.1
-print(f"max |pi - pi*| = {history['policy error'][-1]:.4f}   (tolerance {POLICY_TOLERANCE})")
-print(f"max |Q_i - Q*| = {history['Q error'][-1]:.4f}   (tolerance {Q_TOLERANCE})")
+policy_error = stable(history["policy error"][-1], SAC_SPREAD, ".4f")
+Q_error = stable(history["Q error"][-1], SAC_SPREAD, ".4f")
+print(f"max |pi - pi*| = {policy_error}   (tolerance {POLICY_TOLERANCE})")
+print(f"max |Q_i - Q*| = {Q_error}   (tolerance {Q_TOLERANCE})")
 print("learned policy:")
-print(tidy(pi_learned))
+print(tidy(pi_learned, 2, spread=SAC_SPREAD))
 print("soft-optimal policy (soft_policy_iteration):")
-print(tidy(pi_star))
+print(tidy(pi_star, 2))
 assert history["policy error"][-1] < POLICY_TOLERANCE
 assert history["Q error"][-1] < Q_TOLERANCE
 
@@ -826,7 +842,7 @@ plt.show()
 # $V_\psi$ (one parameter per state) trained by Adam on $J_V$ with sampled actions and the exact
 # $Q^\pi$ as its critic, against the oracle (2000 Adam steps on batches of 256 states).
 
-# %%
+# %% tolerance={"exact": "prints only the oracle soft values (float64 linear algebra) and a boolean"}
 V_exact = tabular.soft_value(Q_exact, pi_fixed, ALPHA)  # (S,)
 # The soft value feeds the critic's target: R + gamma P V gives back Q exactly.
 assert np.allclose(mdp.R + GAMMA * mdp.P @ V_exact, Q_exact)

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from minisac.train import evaluate, read_csv
+from minisac.runio import read_csv
+from minisac.train import evaluate
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
@@ -84,15 +85,28 @@ def test_shipped_run_used_the_precision_its_name_says(name):
     assert config["sac"].get("precision", "float32") == expected
 
 
+# How far a checkpoint's evaluation may move on another CPU. eval.csv was written on the CPU that
+# trained the run; evaluating it elsewhere rounds the networks' last bits differently, and long
+# MuJoCo rollouts amplify that. Measured with tools/eval_spread.py (2026-12-16, every shipped run
+# under the five profiles of tools/portability.py on an AMD EPYC, against eval.csv from an Intel
+# CPU): HumanoidStandup-v5 1.0e-3 relative, Pendulum-v1 below 1e-8, PointMaze_UMaze-v3 success
+# rates unchanged. The tolerance is ten times the largest drift; a success rate may move by one
+# episode. On the machine that wrote eval.csv the match is exact (tests/test_reproducibility.py).
+RETURN_REL_TOL = 1e-2
+
+
 @pytest.mark.parametrize("name", ALL_RUNS)
 def test_shipped_checkpoint_reproduces_its_last_evaluation(name):
     run = RESULTS / name
     config = json.loads((run / "config.json").read_text())
     last = {k: v[-1] for k, v in read_csv(run / "eval.csv").items()}
     result = evaluate(run, episodes=config["eval_episodes"])
-    assert math.isclose(result["mean_return"], last["mean_return"], rel_tol=1e-6, abs_tol=1e-6)
-    if not math.isnan(last["success_rate"]):  # goal environments
-        assert math.isclose(result["success_rate"], last["success_rate"], abs_tol=1e-9)
+    assert math.isclose(result["mean_return"], last["mean_return"], rel_tol=RETURN_REL_TOL), (
+        f"{name}: evaluates to {result['mean_return']}, eval.csv says {last['mean_return']}"
+    )
+    if not math.isnan(last["success_rate"]):  # goal environments: one episode either way
+        one_episode = 1.0 / config["eval_episodes"]
+        assert abs(result["success_rate"] - last["success_rate"]) <= one_episode + 1e-9
 
 
 def test_no_replay_buffer_is_committed():
