@@ -55,6 +55,7 @@ from minisac.losses import (
     temperature_loss,
 )
 from minisac.nets import frozen
+from minisac.portable import stable
 from minisac.quiz import Question, Quiz
 from minisac.sac import SAC, SACConfig
 from minisac.train import TrainConfig, find_results_dir, load_agent, read_csv, train
@@ -164,7 +165,7 @@ def sac_update(agent: SAC, batch) -> None:
 # `SAC.update`. Every parameter must come out the same.
 
 
-# %%
+# %% tolerance={"abs": 1e-08}
 def random_transitions(env, n_steps, seed):
     # n_steps transitions of uniformly random actions, as (obs, action, reward, next_obs, term, trunc).
     rng = np.random.default_rng(seed)
@@ -203,7 +204,10 @@ pairs = list(zip(all_tensors(mine), all_tensors(reference), strict=True))
 assert all(torch.allclose(a, b, rtol=0, atol=1e-6) for a, b in pairs)
 print(f"{len(pairs)} parameter tensors compared after 3 updates")
 print("identical bit for bit:", all(torch.equal(a, b) for a, b in pairs))
-print("log alpha after 3 updates:", round(float(mine.log_alpha.detach()), 6))
+# Three Adam steps of lr 3e-4 move log α by about 3e-4 each; float32 rounding of the updates
+# is below 1e-9 (the same 6 decimals under every profile of tools/portability.py).
+log_alpha = float(mine.log_alpha.detach())
+print("log alpha after 3 updates:", stable(log_alpha, spread=1e-8, fmt=".6f"))
 
 
 # %% [markdown]
@@ -220,7 +224,7 @@ print("log alpha after 3 updates:", round(float(mine.log_alpha.detach()), 6))
 # and goal:
 
 
-# %%
+# %% tolerance={"exact": "numpy random actions in MuJoCo, no torch: identical under every profile and on the Intel and AMD CPUs compared"}
 def random_policy_episodes(env, episodes, seed):
     # Success (goal touched at least once) and rewarded steps of uniformly random episodes.
     rng = np.random.default_rng(seed)
@@ -323,7 +327,10 @@ assert her_batch["reward"].mean() > 5 * plain_batch["reward"].mean()
 # 256); everything else is the SAC default (batch 256, $\gamma = 0.99$, $\tau = 0.005$,
 # learning rates $3\cdot10^{-4}$, automatic $\alpha$ with target entropy $-2$), with HER
 # ($k = 4$). Training is seeded and single-threaded, so the same machine gives the same numbers
-# every time.
+# every time. Another CPU gives other numbers: it rounds the networks' last bits differently,
+# and 6000 steps of training amplify that into a different run, much as another seed would. So
+# the table below shows the machine that recorded this notebook and is not compared; the cell
+# after it checks what holds on every machine.
 #
 # The same run from a terminal:
 #
@@ -331,6 +338,7 @@ assert her_batch["reward"].mean() > 5 * plain_batch["reward"].mean()
 #         --learning-starts 1000 --hidden 64 64 --eval-every 1000 --eval-episodes 10 --out runs/live
 
 # %%
+# NBVAL_IGNORE_OUTPUT
 LIVE_STEPS = 6000
 live_dir = Path(tempfile.mkdtemp(prefix="minisac_live_"))
 live_config = TrainConfig(
@@ -357,8 +365,14 @@ for step, success, ret in zip(
 print("final temperature α:", round(float(live_progress["alpha"][-1]), 4))
 
 # %%
-assert live_eval["success_rate"][-1] >= live_eval["success_rate"][0] + 0.2, live_eval
-assert live_eval["success_rate"][-1] > random_success.mean()
+# What the text below claims, measured on the Intel CPU that recorded the notebook, on an AMD
+# EPYC under two numeric profiles and with seed 1 in place of seed 0 (2026-12-16): the first
+# evaluation scores within 0.2 of random play, and the best of the last three is at least 0.2
+# above the first (0.6 to 0.8 here).
+first, late_best = live_eval["success_rate"][0], live_eval["success_rate"][-3:].max()
+assert abs(first - random_success.mean()) <= 0.2 + 1e-9, live_eval
+assert late_best >= first + 0.2 and late_best > random_success.mean(), live_eval
+print("first evaluation within 0.2 of random play, best of the last three 0.2 or more above it")
 
 # %% [markdown]
 # The first evaluation, at step 1000, is of the untrained actor (the first 1000 steps are random
@@ -542,7 +556,7 @@ print("GIF frames:", len(small), "| under 300 KB:", len(gif.getvalue()) < 300_00
 # cell, so a ball in the top-left cell, right next to it but behind the wall, has to go the long
 # way round the U.
 
-# %%
+# %% tolerance={"rel": 1e-05}
 GOAL = maze.cell_rowcol_to_xy(np.array([3, 1]))  # centre of the bottom-left cell
 scale = maze.maze_size_scaling
 free_cells = [(i, j) for i, row in enumerate(maze.maze_map) for j, c in enumerate(row) if c == 0]
@@ -600,7 +614,10 @@ cosine = (actions * to_goal).sum(1) / (
 )
 top_left = (xy[:, 1] > 0.5) & (xy[:, 0] < -0.5)
 print("cells: free", len(free_cells), "| arrows", len(xy))
-print("mean |action|:", round(float(np.linalg.norm(actions, axis=1).mean()), 2))
+# A forward pass of the shipped actor: float32 matmuls round their last bits per CPU (about 1e-6
+# relative; the same 2 decimals under every profile of tools/portability.py). Declared 1e-5.
+mean_action = float(np.linalg.norm(actions, axis=1).mean())
+print("mean |action|:", stable(mean_action, spread=1e-5 * mean_action, fmt=".2f"))
 print(
     f"top-left cell: {int((actions[top_left, 0] > 0).sum())} of {int(top_left.sum())} arrows "
     "point right, the long way round (straight at the goal would be down, into the wall)"
