@@ -19,7 +19,7 @@
 #    episode is only ever *truncated*, and what random torques (and an untrained actor) score;
 # 2. **the shipped run** `results/humanoidstandup_sac_s0`: training return (stochastic policy)
 #    against evaluation return (deterministic policy), raw and smoothed, the temperature and the
-#    entropy over time, and an honest comparison with random play and published results;
+#    entropy over time, and an honest comparison with random play and an untrained actor;
 # 3. **the trained agent, live**: its checkpoint replays an evaluation exactly, one episode is
 #    checked against a threshold, and frames show what it does with its body;
 # 4. **a short live training run** that shows the loop working on this environment;
@@ -30,6 +30,7 @@
 # %%
 import io
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -41,12 +42,13 @@ import imageio.v2 as imageio
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
-from IPython.display import Image, display
+from IPython.display import Image, Markdown, display
 
 from minisac.buffer import ReplayBuffer
 from minisac.distributions import ActionBounds
 from minisac.envs import make_env
 from minisac.plots import smooth
+from minisac.portable import significant, stable
 from minisac.quiz import Question, Quiz
 from minisac.sac import SAC, SACConfig
 from minisac.train import (
@@ -67,8 +69,30 @@ RESULTS = find_results_dir()  # results/ beside notebooks/
 
 
 def sig(x, digits=3):
-    # x rounded to `digits` significant figures, as text: 30900, 0.262 (stable printouts).
-    return f"{float(f'{float(x):.{digits}g}'):g}"
+    # x rounded to `digits` significant figures, as text: 30900, 0.262. For exact values and
+    # values read from the shipped run's files, which are the same on every machine.
+    return significant(digits)(float(x))
+
+
+# A rollout of a network policy drifts between CPUs: MKL, oneDNN and torch pick kernels per
+# instruction set, and 1000 MuJoCo steps amplify the last bits. Measured for the shipped
+# checkpoint's 5-episode evaluation (tools/eval_spread.py, 2026-12-16): 1.0e-3 relative between
+# the Intel CPU that recorded eval.csv and an AMD EPYC, at most 1.0e-3 under the five numeric
+# profiles of tools/portability.py. Live figures are printed at a precision twice that cannot
+# change (minisac.portable.stable), and compared with eval.csv within ten times (1 %).
+ROLLOUT_SPREAD = 2e-3
+REPLAY_TOLERANCE = 1e-2
+
+
+def live_sig(x, digits=3):
+    # A live rollout figure to `digits` significant figures, refused (while the notebook's outputs
+    # are recorded) if a drift of ROLLOUT_SPREAD could print it differently.
+    return stable(float(x), spread=ROLLOUT_SPREAD * abs(float(x)), fmt=significant(digits))
+
+
+def more_than(share, step=0.2):
+    # A share (0.47) as the bound "more than 40%", which a drift of a point or two cannot change.
+    return f"more than {math.floor(round(share / step, 9)) * step:.0%}"
 
 
 # %% [markdown]
@@ -92,7 +116,7 @@ def sig(x, digits=3):
 # without normalisation. The blocks live on very different scales, as one look after 50 random
 # steps shows:
 
-# %%
+# %% tolerance={"exact": "numpy random actions in MuJoCo, no torch: identical under every profile and on the Intel and AMD CPUs compared"}
 BLOCKS = {
     "qpos[2:]": 22,
     "qvel": 23,
@@ -184,7 +208,7 @@ print(
 # The next cell recomputes the reward of a few random steps from MuJoCo's state and compares it
 # with what the environment returned.
 
-# %%
+# %% tolerance={"exact": "MuJoCo state and reward, no torch: identical under every profile and on the Intel and AMD CPUs compared"}
 model, data = env.unwrapped.model, env.unwrapped.data
 print("MuJoCo timestep:", model.opt.timestep, "s | env dt:", round(env.unwrapped.dt, 4), "s")
 largest_gap = 0.0
@@ -227,7 +251,7 @@ print(
 # $(1 + z/0.003)/(1 - \gamma)$, from about 3 400 lying down to 47 000 standing.
 
 
-# %%
+# %% tolerance={"exact": "numpy random actions in MuJoCo, no torch: identical under every profile and on the Intel and AMD CPUs compared"}
 def uniform_random_episode(env, seed):
     # Return of one 1000-step episode of uniformly random torques; also how it ended.
     rng = np.random.default_rng(seed)
@@ -273,7 +297,7 @@ assert 2.5e4 < RANDOM_MEAN < 3.5e4
 # seeded with the run's seed right before `SAC(...)`), so these are the shipped run's initial
 # weights; it plays the first evaluation seed.
 
-# %%
+# %% tolerance={"rel": 0.002}
 torch.manual_seed(0)
 untrained = SAC(348, 17, SACConfig())
 obs, _ = env.reset(seed=100_000)  # the seed of the first evaluation episode
@@ -288,18 +312,23 @@ with torch.no_grad():  # the actor's outputs at the 1001 states of its own episo
     mean, log_std = untrained.actor.mean_and_log_std(torch.as_tensor(np.stack(seen)))
 at_edge = (torch.tanh(mean).abs() > 0.95).float().mean().item()
 at_bound = ((log_std < -4.5) | (log_std > 1.5)).float().mean().item()
+# Shares drift by about a point between CPUs (47% on the recording Intel CPU, 48% on an AMD
+# EPYC, 2026-12-16): printed as bounds, which such a drift cannot change.
+share_spread = 0.01
 print(
-    f"untrained actor over its episode: |tanh(mu)| > 0.95 in {at_edge:.0%} of all outputs, "
-    f"log sigma within 0.5 of a bound in {at_bound:.0%}"
+    "untrained actor over its episode: |tanh(mu)| > 0.95 in",
+    stable(at_edge, share_spread, more_than),
+    "of all outputs, log sigma within 0.5 of a bound in",
+    stable(at_bound, share_spread, more_than),
 )
-print(
-    "at the first state, before any contact builds up:",
-    f"{(torch.tanh(mean[0]).abs() > 0.95).float().mean().item():.0%} at the edge",
-)
+at_first_state = (torch.tanh(mean[0]).abs() > 0.95).float().mean().item()
+print("at the first state, before any contact builds up:", f"{at_first_state:.0%} at the edge")
 print(
     "untrained actor, deterministic, one episode (seed 100000): return",
-    sig(UNTRAINED),
-    f"= {UNTRAINED / RANDOM_MEAN:.1f} x random",
+    live_sig(UNTRAINED, 2),
+    "=",
+    stable(UNTRAINED / RANDOM_MEAN, ROLLOUT_SPREAD * UNTRAINED / RANDOM_MEAN, ".0f"),
+    "x random",
 )
 assert UNTRAINED == run_episodes(untrained, ENV_ID, episodes=1, seed=100_000)["returns"][0]
 
@@ -319,9 +348,7 @@ assert UNTRAINED == run_episodes(untrained, ENV_ID, episodes=1, seed=100_000)["r
 
 # %%
 RUN = RESULTS / "humanoidstandup_sac_s0"
-SHIPPED_STEP = (
-    300000  # written by tools/make_nb05.py: the step of the checkpoint this notebook shows
-)
+SHIPPED_STEP = 300000  # the step of the checkpoint this notebook shows
 
 
 def rows_up_to(table, step):
@@ -393,7 +420,6 @@ ax.plot(
     label="evaluation, smoothed (3)",
 )
 ax.axhline(RANDOM_MEAN, color="grey", ls="--", label="random torques")
-ax.axhspan(1.37e5, 1.46e5, color="C2", alpha=0.15, label="published SAC after 10⁶ steps")
 ax.axvline(run_config["sac"]["learning_starts"], color="k", lw=0.8, ls=":")
 ax.set_xlabel("environment step")
 ax.set_ylabel("episode return")
@@ -417,11 +443,25 @@ print(
     f"best {sig(evals['mean_return'].max())}"
 )
 
+# %%
+final_eval, first_eval = evals["mean_return"][-1], evals["mean_return"][0]
+assert final_eval > 4 * RANDOM_MEAN and final_eval > 1.3 * first_eval  # the claims below
+display(
+    Markdown(
+        f"**How good is it?** The final evaluation of the shipped run, at step "
+        f"{int(evals['step'][-1]):,}, scores {sig(final_eval)}: "
+        f"{final_eval / RANDOM_MEAN:.1f} times what random torques score and "
+        f"{final_eval / first_eval:.2f} times the first evaluation ({sig(first_eval)} at step "
+        f"{int(evals['step'][0]):,}). One seed shows that this implementation learns on this "
+        "task: its evaluations rise above the untrained actor's and stay there. It cannot show "
+        "how reliably SAC does so, nor how it compares with other implementations: that takes "
+        "several seeds, and published figures for this task are for other environment versions "
+        "(v2 to v4), step counts and evaluation protocols, so the course draws no comparison "
+        "with them. Read the figure with three caveats:"
+    )
+)
+
 # %% [markdown]
-# **How good is it?** The final evaluation of the pinned run, at step 300 000, scores
-# $1.56\cdot10^{5}$: 5.0 times what random torques score and 1.45 times the first evaluation, and within or above the range published SAC implementations report after a million steps ($1.37$–$1.46\cdot10^5$; the shipped run
-# had 30% of those $10^6$ steps, and one seed). Read it with three caveats:
-#
 # * **Random play is the wrong floor.** The first evaluation, at step 10 000, after a
 #   single gradient step, already scored $1.08\cdot10^{5}$, like the untrained actor above: bang-bang
 #   torques from saturated outputs. Learning first *removes* that saturation (α starts at 1 and
@@ -433,6 +473,18 @@ print(
 #   average torso height of about 0.46 m over the episode. A
 #   humanoid standing upright would score near $4.7\cdot10^5$; the frames in section 3 show what
 #   this one does.
+
+# %%
+# The caveats' numbers, from the shipped files: the first evaluation and the implied height.
+assert sig(first_eval) == "108000"
+assert round(0.003 * (final_eval / 1000 - 1), 2) == 0.46
+print(
+    "first evaluation:",
+    sig(first_eval),
+    "| implied average torso height of the final one:",
+    round(0.003 * (final_eval / 1000 - 1), 2),
+    "m",
+)
 
 # %% [markdown]
 # ### Temperature and entropy
@@ -467,8 +519,23 @@ plt.show()
 print("alpha: first", sig(progress["alpha"][learning][0]), "| final", sig(progress["alpha"][-1]))
 print("entropy, last 10 episodes:", sig(progress["entropy"][last].mean()), "nats (target -17)")
 
+# %%
+alphas, alpha_steps = progress["alpha"][learning], progress["step"][learning]
+lowest = int(np.argmin(alphas))
+late_entropy = progress["entropy"][last].mean()
+assert alphas[-1] > 2 * alphas[lowest] and abs(late_entropy - (-17)) < 1.0  # the claims below
+display(
+    Markdown(
+        f"α fell from 1 to {sig(alphas[lowest], 2)} by step {int(alpha_steps[lowest]):,} and has "
+        f"since climbed back, to {sig(alphas[-1], 2)} at step {int(alpha_steps[-1]):,}, while the "
+        f"entropy stayed at its target ({sig(late_entropy)} nats over the last 10 episodes): α is "
+        "whatever it takes to hold the entropy there, and as the Q-values grow, so does the "
+        "actor's pull towards a narrower policy that α has to balance."
+    )
+)
+
 # %% [markdown]
-# α fell from 1 to 0.23 by step 18 000 and has since climbed back, to 0.66 at step 300 000, while the entropy stayed at its target: α is whatever it takes to hold the entropy there, and as the Q-values grow, so does the actor's pull towards a narrower policy that α has to balance. With rewards of tens to
+# With rewards of tens to
 # hundreds per step the soft Q-values are in the thousands, so the entropy bonus
 # $-\alpha\log\pi$ of a few tens of nats matters little next to them at any of these α; what
 # the tuning does is hold the entropy near its target, where a fixed α could let it collapse or
@@ -479,22 +546,28 @@ print("entropy, last 10 episodes:", sig(progress["entropy"][last].mean()), "nats
 #
 # `load_agent` rebuilds the agent from the run's `checkpoint.pt`. The notebook copies the file
 # first (the trainer may replace it while it runs) and checks that it is the checkpoint of
-# `SHIPPED_STEP`; if the run has moved on, re-run `tools/make_nb05.py` and re-execute the notebook.
+# `SHIPPED_STEP`.
 #
 # The checkpoint was written right after the evaluation at step 300 000, with the same
 # weights. `evaluate(run_folder)` uses the run's own evaluation seeds (100 000 onwards), so five
-# episodes must reproduce that row of `eval.csv`: MuJoCo and single-threaded torch are
-# deterministic on one machine.
+# episodes reproduce that row of `eval.csv`. How exactly depends on the machine:
+#
+# * **on the machine and software that wrote it**, bit for bit: MuJoCo and single-threaded torch
+#   are deterministic there (`tests/test_reproducibility.py` evaluates twice and compares
+#   exactly);
+# * **on any other CPU**, within a tolerance: a different CPU rounds the network's last bits
+#   differently, and 5000 chaotic MuJoCo steps amplify that. Measured: 0.1 % between the Intel
+#   CPU that recorded `eval.csv` and an AMD EPYC. The check below allows 1 %.
 
-# %%
+# %% tolerance={"exact": "read from the shipped checkpoint"}
 snapshot = Path(tempfile.mkdtemp(prefix="minisac_nb05_"))
 shutil.copy(RUN / "checkpoint.pt", snapshot / "checkpoint.pt")
 checkpoint_step = torch.load(snapshot / "checkpoint.pt", weights_only=False)["step"]
 if checkpoint_step != SHIPPED_STEP:
     raise RuntimeError(
         f"results/humanoidstandup_sac_s0/checkpoint.pt is at step {checkpoint_step}, but this "
-        f"notebook was written for step {SHIPPED_STEP}. Run `python tools/make_nb05.py`, then "
-        "re-execute the notebook."
+        f"notebook was written for step {SHIPPED_STEP}: set SHIPPED_STEP and THRESHOLD for the "
+        "new checkpoint, then `make notebooks NB=notebooks/05_sac_humanoidstandup.py`."
     )
 agent, agent_config = load_agent(snapshot)
 print(
@@ -505,31 +578,47 @@ print(
     "| alpha:",
     sig(float(agent.alpha)),
 )
+
+# %% tolerance={"rel": 0.002}
 replayed = evaluate(snapshot, episodes=agent_config.eval_episodes)  # seeds 100000, 100001, ...
+spread = ROLLOUT_SPREAD * replayed["mean_return"]
+low, high = min(replayed["returns"]), max(replayed["returns"])
 print(
-    f"{replayed['episodes']} deterministic episodes: mean {sig(replayed['mean_return'])}, "
-    f"sd {sig(replayed['std_return'], 2)}"
+    f"{replayed['episodes']} deterministic episodes: mean",
+    stable(replayed["mean_return"], spread, lambda x: f"{x / 1e5:.1f}·10⁵") + ",",
+    "every episode between",
+    stable(low, spread, lambda x: f"{math.floor(x / 1e4) / 10:.1f}·10⁵"),
+    "and",
+    stable(high, spread, lambda x: f"{math.ceil(x / 1e4) / 10:.1f}·10⁵"),
+    "| sd",
+    stable(
+        replayed["std_return"] / replayed["mean_return"],
+        1e-3,
+        lambda r: f"below {math.ceil(r * 100)}%",
+    ),
+    "of the mean",
 )
-print("per episode:", "  ".join(sig(r) for r in replayed["returns"]))
 
 # %%
 final_row = evals["mean_return"][-1]
 assert int(evals["step"][-1]) == SHIPPED_STEP
-assert abs(replayed["mean_return"] - final_row) <= 1e-6 * abs(final_row), (replayed, final_row)
-print("reproduces eval.csv at step", SHIPPED_STEP, ":", sig(final_row))
+gap = abs(replayed["mean_return"] - final_row) / abs(final_row)
+assert gap <= REPLAY_TOLERANCE, (replayed, final_row)
+print(f"reproduces eval.csv at step {SHIPPED_STEP} ({sig(final_row)}) within 1%:", gap <= 0.01)
 
 # %% [markdown]
 # ### One episode against a threshold
 #
 # The episode with seed 100 000 (the first of the evaluation) is played once more, this time
-# rendered, and its return must exceed **THRESHOLD = 150 000**. The generator chose it
-# as the final evaluation's mean minus $\sqrt{N-1} = 2$ standard deviations (with $N = 5$ episodes, no single episode of that evaluation can lie lower), rounded down to two significant figures. It is 4.8 times the random-torque score.
+# rendered, and its return must exceed **THRESHOLD = 150 000**. It was chosen
+# as the final evaluation's mean minus $\sqrt{N-1} = 2$ standard deviations (with $N = 5$ episodes, no single episode of that evaluation can lie lower), rounded down to two significant figures. It is more than 4.5 times the random-torque score
+# (the cell asserts it).
 # It checks that the checkpoint loads and acts as it did in training. By itself it does not prove
 # learning: the cell also prints how the episode compares with the untrained actor of section 1
 # on the same seed (section 2 says why that is the fairer floor).
 
-# %%
-THRESHOLD = 150000  # chosen by tools/make_nb05.py from the final evaluation
+# %% tolerance={"rel": 0.002}
+THRESHOLD = 150000  # the final evaluation's mean minus 2 sd, rounded down to 2 significant figures
 
 
 def rendered_episode(agent, seed, every=40, size=240):
@@ -552,30 +641,40 @@ def rendered_episode(agent, seed, every=40, size=240):
 
 
 episode_return, heights, frames, frame_steps = rendered_episode(agent, seed=100_000)
-print("return:", sig(episode_return), "| threshold:", THRESHOLD)
+print("return:", live_sig(episode_return, 2), "| threshold:", THRESHOLD)
 print(
     "same as the evaluation's first episode:",
     abs(episode_return - replayed["returns"][0]) <= 1e-9 * episode_return,
 )
+
+
+def live_round(x, decimals):
+    # A live figure to `decimals` decimals, checked against a relative drift of ROLLOUT_SPREAD.
+    return stable(float(x), spread=ROLLOUT_SPREAD * abs(float(x)), fmt=f".{decimals}f")
+
+
+formula_height = 0.003 * (episode_return / 1000 - 1)
 print(
     "torso height: mean",
-    round(heights.mean(), 2),
+    live_round(heights.mean(), 1),
     "m | max",
-    round(heights.max(), 2),
+    live_round(heights.max(), 1),
     "m | last 100 steps",
-    round(heights[-100:].mean(), 2),
+    live_round(heights[-100:].mean(), 1),
     "m",
 )
-print("height from the return formula:", round(0.003 * (episode_return / 1000 - 1), 2), "m")
+print("height from the return formula:", live_round(formula_height, 1), "m")
 print(
-    f"versus the untrained actor on this seed ({sig(UNTRAINED)}): "
-    f"{episode_return / UNTRAINED:.2f} x | versus random torques: "
-    f"{episode_return / RANDOM_MEAN:.1f} x"
+    f"versus the untrained actor on this seed ({live_sig(UNTRAINED, 2)}):",
+    live_round(episode_return / UNTRAINED, 1),
+    "x | versus random torques:",
+    live_round(episode_return / RANDOM_MEAN, 0),
+    "x",
 )
 assert episode_return > THRESHOLD
 # the costs are at most 0.27 + 10 per step, so the formula is off by at most 0.031 m
 assert abs(0.003 * (episode_return / 1000 - 1) - heights.mean()) < 0.031
-assert THRESHOLD > 1.5 * RANDOM_MEAN
+assert THRESHOLD > 4.5 * RANDOM_MEAN
 
 # %% [markdown]
 # ### What it does with its body
@@ -629,12 +728,15 @@ print("GIF frames:", len(small), "| under 400 KB:", len(gif.getvalue()) < 400_00
 # **2000 steps**, the first 1000 with random torques (`learning_starts=1000`), then 1000 SAC
 # updates with the shipped run's settings, and one deterministic evaluation episode at the end.
 # Training is seeded and single-threaded, so the same machine prints the same numbers every
-# time. From a terminal:
+# time; another CPU prints other ones (a training run amplifies the last bits of every
+# update), so the table below is the recording machine's and is not compared, and the cell
+# after it checks what holds on any machine. From a terminal:
 #
 #     python -m minisac train --env HumanoidStandup-v5 --steps 2000 --seed 0 \
 #         --learning-starts 1000 --eval-every 0 --eval-episodes 1 --out runs/humanoid_live
 
 # %%
+# NBVAL_IGNORE_OUTPUT
 live_dir = Path(tempfile.mkdtemp(prefix="minisac_live_"))
 live = train(
     TrainConfig(
@@ -665,6 +767,11 @@ assert live["status"] == "finished" and live["step"] == 2000
 assert int(live_progress["updates"][-1]) == 1001  # one update per step from step 1000 on
 assert live_progress["alpha"][-1] < 1.0  # the temperature has started to move
 assert np.isfinite(live_progress["q_loss"]).all()
+# The sentences below, on any machine: they held on the Intel CPU that recorded this notebook,
+# on an AMD EPYC, and with seeds 1-3 in place of seed 0 (alpha 1.0 -> 0.87, critic loss 3e3-5e3 -> 80-90):
+assert live_progress["alpha"][1] < live_progress["alpha"][0]  # alpha falls once the actor acts
+assert live_progress["q_loss"][1] < live_progress["q_loss"][0]  # the critic loss comes down
+print("episodes:", len(live_progress["step"]), "| updates:", int(live_progress["updates"][-1]))
 
 # %% [markdown]
 # The first episode is the warm-up: random torques, a return like the random baseline, and a
@@ -676,8 +783,8 @@ assert np.isfinite(live_progress["q_loss"]).all()
 # %% [markdown]
 # ## 5. What it would take to go further
 #
-# Published SAC results on this task are for $10^6$ steps, several seeds. Three things decide
-# whether that is feasible: time, compute and memory.
+# A study of SAC on this task would train for about $10^6$ steps, over several seeds. Three
+# things decide whether that is feasible: time, compute and memory.
 #
 # **Time.** The progress file records wall-clock time (`time_s`; a resumed run carries it on),
 # so the shipped run's speed after the warm-up (updates, environment steps and evaluations
@@ -787,7 +894,7 @@ quiz = Quiz(
         ),
         Question(
             "The reward is r = z/0.003 − small costs + 1, with z the torso height. An agent "
-            "scores 1.4·10⁵ per 1000-step episode, about the published SAC result. What does "
+            "scores 1.4·10⁵ per 1000-step episode. What does "
             "its torso do, on average?",
             [
                 "It stands upright, at about 1.4 m",
