@@ -136,13 +136,84 @@ def measure(names: list[str], notebooks: list[Path], out: Path) -> None:
             sys.stdout.flush()
 
 
+SNAPSHOT = """
+import os, pickle, sys, json
+import numpy as np, matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+plt.show = lambda *a, **k: None
+cells = [c for c in json.load(open(sys.argv[1]))["cells"] if c["cell_type"] == "code"]
+os.chdir(os.path.dirname(os.path.abspath(sys.argv[1])))
+namespace, values, previous = {"__name__": "__main__"}, {}, {}
+def numeric(x):
+    try:
+        import torch
+        if isinstance(x, torch.Tensor) and x.is_floating_point():
+            return x.detach().double().numpy().copy()
+    except ImportError:
+        pass
+    if isinstance(x, float):
+        return np.array(x)
+    if isinstance(x, np.ndarray) and x.dtype.kind == "f":
+        return x.astype(float).copy()
+    return None
+for index, cell in enumerate(cells):
+    source = "".join(l for l in "".join(cell["source"]).splitlines(True) if not l.lstrip().startswith(("%", "!")))
+    exec(compile(source, f"cell{index}", "exec"), namespace)
+    now = {k: v for k, v in ((k, numeric(v)) for k, v in namespace.items()) if v is not None}
+    values[index] = {k: v for k, v in now.items()
+                     if k not in previous or previous[k].shape != v.shape or not np.array_equal(previous[k], v, equal_nan=True)}
+    previous = now
+pickle.dump(values, open(sys.argv[2], "wb"))
+"""
+
+
+def value_spread(names: list[str], notebook: Path, out: Path) -> None:
+    """Full-precision spread of every float each cell leaves behind, across the profiles."""
+    import pickle
+
+    import numpy as np
+
+    snapshots = {}
+    for name in names:
+        target = out / f"{notebook.stem}.{name}.pkl"
+        command = [sys.executable, "-c", SNAPSHOT, str(notebook), str(target)]
+        subprocess.run(command, cwd=ROOT, env=profile_environment(name), check=True)
+        snapshots[name] = pickle.loads(target.read_bytes())
+    base = snapshots[names[0]]
+    for index, variables in base.items():
+        worst = []
+        for var, value in variables.items():
+            for name in names[1:]:
+                other = snapshots[name].get(index, {}).get(var)
+                if other is None or other.shape != value.shape:
+                    continue
+                diff = np.abs(other - value)
+                if diff.max(initial=0.0) > 0:
+                    rel = float((diff / np.maximum(np.abs(value), 1e-300)).max())
+                    worst.append((rel, float(diff.max()), var, name))
+        if worst:
+            rel, absolute, var, name = max(worst)
+            print(
+                f"{notebook.name} code cell {index}: largest drift {var} under {name}: "
+                f"rel {rel:.1e}, abs {absolute:.1e}"
+            )
+        sys.stdout.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--profile", action="append", choices=sorted(PROFILES))
     parser.add_argument("--notebooks", nargs="+", default=["notebooks/"])
     parser.add_argument("--measure", type=Path, metavar="DIR")
+    parser.add_argument("--values", type=Path, metavar="DIR", help="measure full-precision drift")
     args = parser.parse_args(argv)
     names = args.profile or list(PROFILES)
+    if args.values:
+        args.values.mkdir(parents=True, exist_ok=True)
+        for n in args.notebooks:
+            value_spread(names, (ROOT / n).resolve(), args.values)
+        return 0
     if args.measure:
         paths = [
             p for n in args.notebooks for p in sorted((ROOT / n).glob("*.ipynb")) or [ROOT / n]
