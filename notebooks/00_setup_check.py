@@ -9,7 +9,7 @@
 # %% [markdown]
 # # 00 · Setup check
 #
-# Run this notebook first (*Run → Run All Cells*). It checks that every package the course needs is installed, that the two environments of Stage 3 can be created, and that MuJoCo can render offscreen. Every line says `ok` or `FIX`; a `FIX` line is followed by what to do. When the last line says *All good*, go on to notebook 01.
+# Run this notebook first (*Run → Run All Cells*). It checks that every package the course needs is installed, that the two environments of notebooks 04 and 05 can be created, and that MuJoCo can render offscreen. Every line says `ok` or `FIX`; a `FIX` line is followed by what to do. When the last line says *All good*, go on to notebook 01.
 
 # %%
 import os

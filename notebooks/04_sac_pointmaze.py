@@ -104,7 +104,7 @@ print("cell (row 1, col 1) centre:", maze.cell_rowcol_to_xy(np.array([1, 1])))
 # `minisac.sac.SAC` holds the networks: `actor` (a `GaussianActor`, notebook 01), `critic` (a
 # `TwinQ`: two Q-networks evaluated as one batched module, shape `(2, B)`), `critic_target`
 # (its Polyak copy, notebook 03), `log_alpha` and three Adam optimisers. One update is four
-# steps, each a function from Stage 1 or 2:
+# steps, each a function from notebook 01 or 03:
 #
 # | step | minimise | function |
 # |---|---|---|
