@@ -36,7 +36,7 @@ def test_the_last_quiz_samples_every_notebook_with_questions():
     notebooks = sorted(
         p.name.split("_")[0]
         for p in (ROOT / "notebooks").glob("[0-9]*_*.py")
-        if not p.name.startswith(("00_", "07_"))
+        if not p.name.startswith("00_") and p.name < "07"  # the notebooks before the review
     )
     assert "sample_bank(per_notebook=2, seed=7)" in NB07
     assert sorted({q.notebook for q in sample_bank(2, seed=7)}) == notebooks

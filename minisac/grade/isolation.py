@@ -132,7 +132,7 @@ def _parent_dirs(destinations: list[str]) -> list[str]:
     parents = set()
     for destination in destinations:
         parent = os.path.dirname(destination)
-        while parent not in ("/", ""):
+        while parent not in ("/", "", "/tmp"):  # /tmp is the sandbox's own tmpfs, mode 1777
             parents.add(parent)
             parent = os.path.dirname(parent)
     argv: list[str] = []
@@ -179,10 +179,13 @@ def bwrap_argv(
     binds = [(p, p) for p in _kept(python_folders() + folders + extra)]
     binds += [(package_copy, minisac_dir), (sandbox_copies, SANDBOX_COPIES)]
     argv = [bwrap, *_namespaces(), "--die-with-parent", "--new-session"]
+    # The private /tmp first: a venv or a clone that lives under /tmp (a CI checkout, say) is
+    # then bound on top of it instead of being hidden by it.
+    argv += ["--perms", "1777", "--tmpfs", "/tmp"]
     argv += _parent_dirs([destination for _, destination in binds])
     for source, destination in binds:
         argv += ["--ro-bind", source, destination]
     for link in links:
         argv += ["--symlink", os.readlink(link), link]
-    argv += ["--dev", "/dev", "--proc", "/proc", "--perms", "1777", "--tmpfs", "/tmp"]
+    argv += ["--dev", "/dev", "--proc", "/proc"]
     return [*argv, "--chdir", "/tmp", "--"]
