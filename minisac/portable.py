@@ -96,6 +96,22 @@ def rounded(values, decimals: int, spread: float) -> np.ndarray:
     return np.round(array, decimals)  # in the input's own dtype, as .round(decimals) would
 
 
+def compared_text(cell: dict) -> str:
+    """The text of a code cell's outputs that strict nbval compares: streams, text/plain, errors.
+
+    ``cell`` is a notebook cell as JSON (a dict); images and widget views are not compared.
+    """
+    parts = []
+    for out in cell.get("outputs", []):
+        if out["output_type"] == "stream":
+            parts.append("".join(out["text"]))
+        elif "text/plain" in out.get("data", {}):
+            parts.append("".join(out["data"]["text/plain"]))
+        elif out["output_type"] == "error":
+            parts.append(f"{out['ename']}: {out['evalue']}")
+    return "".join(parts)
+
+
 def significant(digits: int) -> Callable[[float], str]:
     """A formatter: ``digits`` significant figures, written without an exponent (30900, 0.262)."""
 

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import pytest
 
+from minisac.portable import compared_text
+
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
@@ -45,17 +47,6 @@ TIGHT_LITERAL = re.compile(r"\b1e-(?:[5-9]|1\d)\b")
 def code_cells(notebook: Path) -> list[dict]:
     cells = json.loads(notebook.read_text(encoding="utf-8"))["cells"]
     return [c for c in cells if c["cell_type"] == "code"]
-
-
-def compared_text(cell: dict) -> str:
-    """The text outputs strict nbval compares for this cell."""
-    parts = []
-    for out in cell.get("outputs", []):
-        if out["output_type"] == "stream":
-            parts.append("".join(out["text"]))
-        elif "text/plain" in out.get("data", {}):
-            parts.append("".join(out["data"]["text/plain"]))
-    return "".join(parts)
 
 
 def float_units(text: str, literals: str = "") -> list[tuple[float, float]]:

@@ -33,6 +33,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # minisac from this checkout, as `make portability` runs it
+from minisac.portable import compared_text  # noqa: E402
 
 PROFILES: dict[str, dict[str, str]] = {
     "default": {},
@@ -92,15 +94,7 @@ def text_outputs(nb: dict) -> dict[int, str]:
     for index, cell in enumerate(c for c in nb["cells"] if c["cell_type"] == "code"):
         if "NBVAL_IGNORE_OUTPUT" in "".join(cell["source"]):
             continue
-        parts = []
-        for out in cell.get("outputs", []):
-            if out["output_type"] == "stream":
-                parts.append("".join(out["text"]))
-            elif "text/plain" in out.get("data", {}):
-                parts.append("".join(out["data"]["text/plain"]))
-            elif out["output_type"] == "error":
-                parts.append(f"{out['ename']}: {out['evalue']}")
-        texts[index] = "".join(parts)
+        texts[index] = compared_text(cell)
     return texts
 
 
