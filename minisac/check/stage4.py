@@ -29,7 +29,10 @@ termination, evaluates with a sampled action or forgets to map the action is nam
 ``run_capstone`` first re-runs the checks of the pieces it uses, then watches a short run on a
 scripted environment (no call may reach the forbidden modules, no object of theirs may be in
 the agent), then trains on Pendulum-v1 for :data:`CAPSTONE_STEPS` steps and requires the last
-deterministic evaluation to reach :data:`CAPSTONE_THRESHOLD`.
+deterministic evaluation to reach :data:`CAPSTONE_THRESHOLD`. The environments it hands out
+record what they saw, so that last evaluation must also be the mean return of the episodes
+really played, with the agent's deterministic action (a sampled one is named). The evaluations
+go to :func:`minisac.check.curves.record_curve`: the grader draws them in the feedback page.
 
 Every check works through the grader's proxy (see the instructor guide, "For authors of
 checks"): the student's classes and instances stay in the sandbox and are only called; what
@@ -54,6 +57,7 @@ import torch
 from torch import nn
 
 from minisac.check import CheckFailed, NotImplementedYet, call_student, compare, passed, to_numpy
+from minisac.check.curves import record_curve
 from minisac.distributions import TanhNormal
 
 __all__ = [
@@ -130,6 +134,7 @@ SANDBOX_HELPERS = (
     "_ProbeEnv",
     "_ProbeFactory",
     "_Pendulum",
+    "_RecordedEnv",
 )
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # the sheet's bounds on log σ
@@ -1513,12 +1518,78 @@ class _ProbeFactory:
 
 
 class _Pendulum:
-    """``make_env`` for the learning check: a fresh Pendulum-v1 (picklable, unlike a lambda)."""
+    """``make_env`` for the learning check: a fresh Pendulum-v1, recorded (picklable).
+
+    It keeps, as plain data, what the check needs to trust the last evaluation: ``steps``, the
+    environment steps taken on all its environments, and ``last_seeded``, the episodes played
+    since the latest ``env.reset(seed=...)`` on any of them (the sheet's ``evaluate`` starts each
+    evaluation so): when it came (``after_steps``), the returns of its finished episodes, and
+    the observations and actions of its first episode. (In the grader this object lives in the
+    sandbox and these fields are copied back into the check's own copy.)
+    """
+
+    RECORDED_STEPS = 200  # observations and actions kept from the first seeded episode
+
+    def __init__(self) -> None:
+        self.made = 0
+        self.steps = 0
+        self.last_seeded: dict[str, Any] | None = None
 
     def __call__(self):
         import gymnasium as gym
 
-        return gym.make("Pendulum-v1")
+        self.made += 1
+        return _RecordedEnv(gym.make("Pendulum-v1"), self, self.made - 1)
+
+
+class _RecordedEnv:
+    """A gymnasium environment whose resets and steps are written into its ``_Pendulum``."""
+
+    def __init__(self, env: Any, factory: _Pendulum, index: int) -> None:
+        self.env, self.factory, self.index = env, factory, index
+        self.observation_space, self.action_space = env.observation_space, env.action_space
+        self.episode_return, self.recording = 0.0, False
+
+    def reset(self, seed: int | None = None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.episode_return = 0.0
+        if seed is not None:
+            self.factory.last_seeded = {
+                "env": self.index,
+                "after_steps": self.factory.steps,
+                "returns": [],
+                "obs": [],
+                "actions": [],
+                "low": np.asarray(self.action_space.low, dtype=np.float64).tolist(),
+                "high": np.asarray(self.action_space.high, dtype=np.float64).tolist(),
+            }
+        record = self.factory.last_seeded
+        self.recording = bool(record) and record["env"] == self.index and seed is not None
+        self.obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.factory.steps += 1
+        self.episode_return += float(reward)
+        record = self.factory.last_seeded
+        mine = bool(record) and record["env"] == self.index
+        if self.recording and len(record["obs"]) < _Pendulum.RECORDED_STEPS:
+            record["obs"].append(self.obs.tolist())
+            record["actions"].append(np.asarray(action, dtype=np.float64).reshape(-1).tolist())
+        if mine and (terminated or truncated):
+            record["returns"].append(self.episode_return)
+            self.recording = False
+        self.obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+        return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        self.env.close()
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "env":  # not set yet (copying or unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.env, name)
 
 
 @contextlib.contextmanager
@@ -1637,17 +1708,81 @@ def _curve(evaluations) -> str:
     return ", ".join(f"{int(s)}: {float(r):.0f}" for s, r in evaluations) or "none"
 
 
+_DETERMINISM_STEPS = 50  # steps of the last evaluation's first episode that are re-acted
+
+
+def _check_last_evaluation(exercise: str, agent: Any, made: _Pendulum, last: float) -> None:
+    """The last evaluation was played on the environments, with the deterministic action.
+
+    ``made.last_seeded`` holds the episodes since the latest ``env.reset(seed=...)``: the last
+    evaluation's, if ``evaluate`` ran it as the sheet says. Their mean return must be the last
+    reported one, and the agent, asked now (after the last update), must choose the actions
+    that episode was played with: a sampled action differs from them by about as much as two
+    samples differ, an evaluation before the last update by much less.
+    """
+    record = made.last_seeded
+    if not record or record["after_steps"] < _LEARNING_STARTS or not record["returns"]:
+        raise CheckFailed(
+            f"{exercise}: no evaluation was played after the warm-up on an environment from "
+            "make_env, starting with env.reset(seed=seed).\nLikely mistake: run_capstone must "
+            "evaluate with your evaluate on its own eval_env = make_env(), through your train."
+        )
+    measured = float(np.mean(record["returns"]))
+    if not math.isclose(measured, last, rel_tol=1e-5, abs_tol=1e-3):
+        raise CheckFailed(
+            f"{exercise}: your last evaluation reports {last:.2f}, but the "
+            f"{len(record['returns'])} episodes played on the evaluation environment since its "
+            f"env.reset(seed=...) returned {measured:.2f} on average.\nLikely mistake: the "
+            "evaluations must be the mean returns your evaluate measured, at the steps it ran."
+        )
+    obs = np.asarray(record["obs"][:_DETERMINISM_STEPS], dtype=np.float32)
+    played = np.asarray(record["actions"][: len(obs)], dtype=np.float64)
+    low, high = np.asarray(record["low"]), np.asarray(record["high"])
+
+    def env_action(o: np.ndarray, deterministic: bool) -> np.ndarray:
+        a = to_numpy(call_student(agent.act, o, deterministic=deterministic, exercise=exercise))
+        return low + 0.5 * (a.reshape(-1) + 1.0) * (high - low)
+
+    mean_actions = np.stack([env_action(o, True) for o in obs])
+    sampled = np.stack([env_action(o, False) for o in obs])
+    if mean_actions.shape != played.shape:
+        return  # the actions have another shape: the threshold decided
+    gap = float(np.median(np.abs(played - mean_actions)))
+    spread = float(np.median(np.abs(sampled - mean_actions)))
+    if gap > 1e-3 and gap > 0.5 * spread:
+        raise CheckFailed(
+            f"{exercise}: the last evaluation was not played with your agent's deterministic "
+            f"action: over the first {len(obs)} steps of its first episode the actions sent to "
+            f"env.step differ from tanh(μ(s)) mapped to the bounds by {gap:.3f} (median), as much "
+            f"as sampled actions do ({spread:.3f}).\nLikely mistake: evaluating with a sampled "
+            "action; an evaluation measures the policy's mean action tanh(μ(s)), not the "
+            "exploration noise. Call agent.act(obs, deterministic=True) in evaluate."
+        )
+
+
 def check_run_capstone(fn: Callable, seed: int = 0) -> None:
-    """The pieces, no minisac agent code, then Pendulum-v1: the last evaluation ≥ the threshold."""
+    """The pieces, no minisac agent code, then Pendulum-v1: the last evaluation ≥ the threshold.
+
+    The evaluations, whatever the outcome, go to :func:`minisac.check.curves.record_curve`
+    (the grader draws them in the student's feedback page).
+    """
     exercise = "run_capstone"
     _recheck_pieces(exercise, fn, seed)
     _check_trained_agent(exercise, _probe(exercise, fn, seed), seed)
     start = time.monotonic()
-    _, evaluations = call_student(
-        fn, _Pendulum(), steps=CAPSTONE_STEPS, seed=seed, on_eval=_live_plot(), exercise=exercise
+    made = _Pendulum()
+    agent, evaluations = call_student(
+        fn, made, steps=CAPSTONE_STEPS, seed=seed, on_eval=_live_plot(), exercise=exercise
     )
     minutes = (time.monotonic() - start) / 60
     evaluations = list(evaluations)
+    record_curve(
+        exercise,
+        evaluations,
+        threshold=CAPSTONE_THRESHOLD,
+        reference=SHIPPED_CURVE,
+        reference_label="minisac, same settings (seed 0)",
+    )
     last = float(evaluations[-1][1]) if evaluations else -math.inf
     if not evaluations or evaluations[-1][0] != CAPSTONE_STEPS or not last >= CAPSTONE_THRESHOLD:
         raise CheckFailed(
@@ -1659,6 +1794,7 @@ def check_run_capstone(fn: Callable, seed: int = 0) -> None:
             "(256 × 256, lr 3·10⁻⁴, batch 256, LEARNING_STARTS, τ = 0.005, γ = 0.99), the "
             "buffer's capacity, torch.manual_seed(seed) before building the agent."
         )
+    _check_last_evaluation(exercise, agent, made, last)
     passed(
         exercise,
         f"your own SAC reached {last:.0f} after {CAPSTONE_STEPS} steps "

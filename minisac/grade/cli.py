@@ -79,7 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     release_options(build)
 
     check = verbs.add_parser(
-        "validate", help="every check passes on its solution and fails on its stub"
+        "validate",
+        help="every check passes on its solution and fails on its stub and on the broken "
+        "solutions in solutions/broken/",
     )
     release_options(check)
     limit_options(check, 120.0)
@@ -181,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             if problems:
                 print(f"\n{len(problems)} problem(s):\n  " + "\n  ".join(problems), file=sys.stderr)
                 return 1
-            print("validate: every solution passes and every stub fails")
+            print("validate: every solution passes, every stub and broken solution fails")
             return 0
         if args.verb == "grade":
             start = time.monotonic()

@@ -13,17 +13,27 @@ always win; the row keeps its automatic status and the message says what was ove
 
 from __future__ import annotations
 
+import base64
 import csv
 import html
+import io
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from minisac.grade.release import ReleasedNotebook
 from minisac.grade.runner import Result
 from minisac.grade.submission import safe_name
 
-__all__ = ["apply_overrides", "write_reports", "load_results", "format_student"]
+__all__ = [
+    "apply_overrides",
+    "curve_png",
+    "feedback_html",
+    "format_student",
+    "load_results",
+    "write_reports",
+]
 
 LONG_COLUMNS = [
     "student",
@@ -133,8 +143,9 @@ def write_reports(
         writer.writeheader()
         for student in sorted(results):
             for r in results[student]:
+                row = {key: value for key, value in r.row().items() if key in LONG_COLUMNS}
                 writer.writerow(
-                    {**r.row(), "points": f"{r.points:g}", "max_points": f"{r.max_points:g}"}
+                    {**row, "points": f"{r.points:g}", "max_points": f"{r.max_points:g}"}
                 )
     written.append(long_path)
     columns = _columns(release, results)
@@ -166,7 +177,50 @@ th, td { border-bottom: 1px solid #ddd; padding: .4rem .6rem; text-align: left; 
 td.num { text-align: right; white-space: nowrap; }
 .passed { color: #1a7f37; } .failed, .error, .timeout, .missing { color: #b42318; }
 pre { background: #f6f8fa; padding: .8rem; white-space: pre-wrap; border-radius: 4px; }
+figure.curve img { max-width: 100%; }
 """
+
+
+def curve_png(curve: dict[str, Any]) -> bytes:
+    """A PNG of a learning check's curve: the student's evaluations, the reference, the threshold.
+
+    Drawn with matplotlib's Agg canvas on its own figure (no pyplot, no global state).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 3.5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    reference = curve.get("reference") or {}
+    if reference.get("steps"):
+        label = reference.get("label", "reference")
+        ax.plot(reference["steps"], reference["returns"], "o-", color="0.6", label=label)
+    ax.plot(curve.get("steps", []), curve.get("returns", []), "o-", color="C0", label="your agent")
+    if curve.get("threshold") is not None:
+        ax.axhline(curve["threshold"], color="C3", ls=":", label="pass threshold")
+    ax.set(xlabel="environment steps", ylabel=curve.get("ylabel", "mean evaluation return"))
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def _curve_html(curve: dict[str, Any] | None) -> str:
+    """An inline ``<img>`` (data: URI) of the curve, with its points as text beside it."""
+    if not curve or not curve.get("steps"):
+        return ""
+    data = base64.b64encode(curve_png(curve)).decode("ascii")
+    points = ", ".join(
+        f"{step}: {value:.0f}"
+        for step, value in zip(curve["steps"], curve["returns"], strict=False)
+    )
+    alt = f"Learning curve of your agent (mean evaluation return by step): {points}"
+    return (
+        f"<figure class='curve'><img src='data:image/png;base64,{data}' alt='{html.escape(alt)}'>"
+        f"<figcaption>Your agent's evaluations: {html.escape(points)}</figcaption></figure>"
+    )
 
 
 def feedback_html(student: str, rows: list[Result]) -> str:
@@ -194,7 +248,7 @@ def feedback_html(student: str, rows: list[Result]) -> str:
         lines.append(
             f"<h3 id='m{i}'>{esc(r.notebook)} / {esc(r.exercise)}: "
             f"<span class='{esc(r.status)}'>{esc(r.status)}</span></h3>"
-            f"<pre>{esc(r.message)}</pre>"
+            f"<pre>{esc(r.message)}</pre>{_curve_html(r.curve)}"
         )
     lines.append("</body></html>")
     return "\n".join(lines) + "\n"

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from minisac.check import CheckFailed
+from minisac.check.curves import collect_curves
 from minisac.grade import hidden as hidden_mod
 from minisac.grade import isolation as isolation_mod
 from minisac.grade import landlock, remote, sandbox, stubs
@@ -82,6 +83,9 @@ class Result:
     status: str
     message: str
     duration: float
+    # A learning check's curve of the student's agent (minisac.check.curves), drawn in the
+    # feedback page; None for every other exercise.
+    curve: dict[str, Any] | None = None
 
     def row(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -106,7 +110,7 @@ def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
     for rnb in release:
         digest.update(rnb.path.read_bytes())
         for ex in rnb.exercises:
-            digest.update(f"{ex.key}={ex.points}\n".encode())
+            digest.update(f"{ex.key}={ex.points}|{ex.timeout}|{ex.seeds}\n".encode())
     checks = {ex.check_name.rpartition(".")[0] for rnb in release for ex in rnb.exercises}
     for path in _minisac_sources(checks | {"minisac.grade", "minisac.check"}):
         digest.update(str(path.relative_to(_MINISAC)).encode() + b"\0" + path.read_bytes())
@@ -386,11 +390,15 @@ class Grader:
         zygote, read_roots = self.zygote(), self.read_roots(rnb)
         start = time.monotonic()
 
-        def result(status: str, message: str, points: float = 0.0) -> Result:
+        def result(
+            status: str, message: str, points: float = 0.0, curve: dict | None = None
+        ) -> Result:
             if len(message) > _MAX_MESSAGE:
                 message = message[:_MAX_MESSAGE] + " …"
             duration = round(time.monotonic() - start, 3)
-            return Result(student, rnb.stem, ex.id, points, ex.points, status, message, duration)
+            return Result(
+                student, rnb.stem, ex.id, points, ex.points, status, message, duration, curve
+            )
 
         if ex.id not in found:
             return result(
@@ -436,8 +444,9 @@ class Grader:
         deadline = start + limits.timeout_s
         session = remote.Session(zygote, limits, read_roots, deadline, zygote.package_for(ex.key))
         session.copy_back = prepared.in_place
+        curves: list[dict] = []
         try:
-            with _alarm(deadline, limits.timeout_s):
+            with _alarm(deadline, limits.timeout_s), collect_curves() as curves:
                 try:
                     status, message = self._run(session, spec, prepared, rnb, ex, seed)
                 except CheckFailed as err:  # a call to the reference's stub fails the check
@@ -463,7 +472,7 @@ class Grader:
         finally:
             session.close()
         points = ex.points if status == "passed" else 0.0
-        return result(status, message + note, points)
+        return result(status, message + note, points, curves[-1] if curves else None)
 
     def limits_for(self, ex: Exercise) -> remote.Limits:
         """The run's limits, with the exercise's own timeout (cell metadata) if it has one."""
