@@ -292,6 +292,59 @@ register("sweep", add_sweep_arguments, run_sweep_command, "run a grid of setting
 
 
 # ----------------------------------------------------------------------------------------------
+# critic-bias
+# ----------------------------------------------------------------------------------------------
+def add_critic_bias_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("sweep_dir", help="a sweep folder written by `minisac sweep`")
+    p.add_argument("--steps", type=_positive_int, nargs="+", required=True, help="snapshots")
+    p.add_argument("--rollout-seeds", type=_non_negative_int, nargs="+", required=True)
+    p.add_argument("--start-steps", type=_positive_int, required=True, help="test points/rollout")
+    p.add_argument("--horizon", type=_positive_int, required=True, help="steps summed after each")
+
+
+def run_critic_bias(args: argparse.Namespace) -> int:
+    """Write ``critic_bias.csv`` (one row per snapshot step) into every finished run's folder,
+    and the command line, commit and date into the sweep's ``critic_bias.COMMAND.txt``."""
+    import csv
+    import datetime
+    from pathlib import Path
+
+    import torch
+
+    from minisac.analysis import BIAS_COLUMNS, critic_bias_table, finished_runs
+    from minisac.runio import git_commit
+
+    torch.set_num_threads(1)
+    sweep_dir = Path(args.sweep_dir)
+    names = finished_runs(sweep_dir)
+    if not names:
+        raise ValueError(f"{sweep_dir} has no finished runs; run `minisac sweep` first.")
+    for name in names:
+        rows = critic_bias_table(
+            sweep_dir / name, args.steps, args.rollout_seeds, args.start_steps, args.horizon
+        )
+        with (sweep_dir / name / "critic_bias.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=BIAS_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        print(f"{name}: bias_min at steps {args.steps}:", [round(r["bias_min"], 2) for r in rows])
+    date = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    command = " ".join(["python", "-m", "minisac", *sys.argv[1:]])
+    provenance = sweep_dir / "critic_bias.COMMAND.txt"
+    provenance.write_text(f"{date}  git {git_commit()}  {command}\n")
+    print(f"wrote critic_bias.csv in {len(names)} runs of {sweep_dir}, and {provenance}")
+    return 0
+
+
+register(
+    "critic-bias",
+    add_critic_bias_arguments,
+    run_critic_bias,
+    "measure a sweep's critics against Monte-Carlo soft returns",
+)
+
+
+# ----------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="minisac", description="minisac: Soft Actor-Critic")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -34,13 +34,18 @@ from minisac.runio import read_csv
 from minisac.sweep import _parse_cell, last_eval_step
 
 __all__ = [
+    "bootstrap_interval",
+    "critic_bias",
+    "critic_bias_table",
     "critic_vs_monte_carlo",
+    "difference_interval",
     "eval_rows",
     "finished_runs",
     "mean_se",
     "parse_run_name",
     "policy_rollouts",
     "select_runs",
+    "separates",
     "soft_returns",
     "stack_runs",
     "std_error",
@@ -181,13 +186,19 @@ def critic_vs_monte_carlo(
     the rollouts' own rewards and log π). The critic's Q leaves out the current step's entropy,
     as :func:`soft_returns` does, so the two are estimates of the same ``Q^π(s_t, a_t)``.
 
+    In an environment that terminates (Hopper falls), a rollout that ended before a start point
+    has no state there: ``alive`` (N, start_steps) marks the real start points, and only those
+    are test points. After the terminal step no reward and no entropy bonus is counted.
+
     Returns float64 arrays ``q`` (n_critics, N, start_steps) (every critic), ``q_min``
     (N, start_steps) (the minimum over critics, the value SAC's actor and target use) and
-    ``mc`` (N, start_steps), and the floats ``alpha``, ``gamma``, ``tail_bound``.
+    ``mc`` (N, start_steps), the bool array ``alive`` (N, start_steps), and the floats
+    ``alpha``, ``gamma``, ``tail_bound``.
     """
     roll = policy_rollouts(agent, env_id, seeds, start_steps + horizon, torch_seed=torch_seed)
     alpha, gamma = float(agent.alpha), float(agent.config.gamma)
-    returns = soft_returns(roll["rewards"], roll["log_probs"], alpha, gamma, roll["terminated"])
+    log_probs = np.where(roll["alive"], roll["log_probs"], 0.0)  # no entropy after termination
+    returns = soft_returns(roll["rewards"], log_probs, alpha, gamma, roll["terminated"])
     obs = roll["obs"][:, :start_steps]  # (N, S, obs_dim)
     actions = roll["actions"][:, :start_steps]  # (N, S, act_dim)
     param = agent.actor.head.weight
@@ -197,15 +208,62 @@ def critic_vs_monte_carlo(
             torch.as_tensor(actions.reshape(-1, actions.shape[-1]), dtype=param.dtype),
         )  # (n_critics, N·S)
     q = q.double().numpy().reshape(-1, *obs.shape[:2])
-    per_step = np.abs(roll["rewards"] - alpha * roll["log_probs"]).max()
+    per_step = np.abs(roll["rewards"] - alpha * log_probs).max()
     return {
         "q": q,
         "q_min": q.min(axis=0),
         "mc": returns[:, :start_steps],
+        "alive": roll["alive"][:, :start_steps],
         "alpha": alpha,
         "gamma": gamma,
         "tail_bound": float(gamma**horizon * per_step / (1 - gamma)) if gamma < 1 else np.inf,
     }
+
+
+BIAS_COLUMNS = ["step", "bias_min", "bias_first", "points", "mean_q_min", "mean_mc", "tail_bound"]
+
+
+def critic_bias(
+    agent, env_id: str, seeds, start_steps: int, horizon: int, torch_seed: int = 0
+) -> dict:
+    """One row of a critic-bias table: the mean of Q − G over the test points of
+    :func:`critic_vs_monte_carlo` (only the ``alive`` ones, where the env terminates).
+
+    ``bias_min`` uses the minimum over the critics (for one critic: that critic), the value
+    SAC's actor and target use; ``bias_first`` uses critic 1 alone; ``points`` is the number of
+    test points; ``mean_q_min`` and ``mean_mc`` are the two means whose difference is
+    ``bias_min``. A positive bias is an overestimate.
+    """
+    out = critic_vs_monte_carlo(agent, env_id, seeds, start_steps, horizon, torch_seed)
+    alive = out["alive"]  # (N, S)
+    mc = out["mc"][alive]  # (points,)
+    return {
+        "bias_min": float((out["q_min"][alive] - mc).mean()),
+        "bias_first": float((out["q"][0][alive] - mc).mean()),
+        "points": int(alive.sum()),
+        "mean_q_min": float(out["q_min"][alive].mean()),
+        "mean_mc": float(mc.mean()),
+        "tail_bound": out["tail_bound"],
+    }
+
+
+def critic_bias_table(
+    run_dir: str | Path, steps, seeds, start_steps: int, horizon: int
+) -> list[dict]:
+    """:func:`critic_bias` at each snapshot ``step`` of one run folder (rows in ``steps`` order).
+
+    The rollouts of snapshot ``step`` draw their actions with ``torch_seed = step``, so a row
+    depends only on the snapshot, the seeds and the lengths: recomputing it on the same machine
+    and software gives the same numbers bit for bit.
+    """
+    from minisac.train import load_agent
+
+    rows = []
+    for step in steps:
+        agent, config = load_agent(run_dir, step=int(step))
+        row = critic_bias(agent, config.env_id, seeds, start_steps, horizon, torch_seed=int(step))
+        rows.append({"step": int(step), **row})
+    return rows
 
 
 # ----------------------------------------------------------------------------------------------
@@ -251,7 +309,7 @@ def select_runs(names: list[str], **where) -> list[str]:
 def eval_rows(sweep_dir: str | Path, names: list[str], **extra) -> list[dict]:
     """One row per run and evaluation, with the keys of a sweep.csv row (see
     :func:`minisac.sweep.load_sweep`): ``run``, the grid values and seed, ``step``,
-    ``mean_return`` and ``std_return``, plus ``extra`` (e.g. a grid value the run shares with
+    ``mean_return`` and ``std_return`` (and ``success_rate`` where eval.csv has it), plus ``extra`` (e.g. a grid value the run shares with
     another sweep's). Read from each run's eval.csv, so a sweep still running can be plotted
     with :func:`minisac.plots.plot_bands`.
     """
@@ -260,7 +318,8 @@ def eval_rows(sweep_dir: str | Path, names: list[str], **extra) -> list[dict]:
         evals = read_csv(Path(sweep_dir) / name / "eval.csv")
         for k, step in enumerate(evals["step"]):
             row = {"run": name, **parse_run_name(name), **extra, "step": int(step)}
-            row.update({c: float(evals[c][k]) for c in ("mean_return", "std_return")})
+            columns = [c for c in ("mean_return", "std_return", "success_rate") if c in evals]
+            row.update({c: float(evals[c][k]) for c in columns})
             rows.append(row)
     return rows
 
@@ -293,3 +352,87 @@ def mean_se(values) -> str:
     """``"  -248.7 ±  16.7 (n=3)"``: the mean of per-seed numbers ± its standard error, 1 decimal."""
     values = np.asarray(values, dtype=float)
     return f"{values.mean():8.1f} ± {std_error(values):5.1f} (n={len(values)})"
+
+
+# ----------------------------------------------------------------------------------------------
+# Confidence intervals over seeds: the percentile bootstrap, as rliable (Agarwal et al., 2021,
+# "Deep RL at the edge of the statistical precipice", the field's reference) computes it, here
+# with scipy.stats.bootstrap, which resamples in one vectorised call: rliable's own loop over
+# resamples takes seconds per interval. tests/test_analysis.py checks both give the same
+# intervals. One number per seed (say, the mean return of its last evaluations); the interval
+# says where the mean over seeds would land if the experiment were repeated with new seeds.
+
+
+def bootstrap_interval(
+    scores, reps: int = 20_000, seed: int = 0, confidence: float = 0.95
+) -> tuple[float, float, float]:
+    """``(mean, low, high)``: the mean of per-seed ``scores`` (n,) and its bootstrap interval.
+
+    Percentile bootstrap over seeds, ``reps`` resamples drawn from
+    ``np.random.default_rng(seed)``: the same scores give the same interval on every machine.
+    With 5 seeds the interval is wide and, if anything, too narrow (the percentile bootstrap
+    under-covers at small n); read it as "at least this uncertain".
+    """
+    scores = _per_seed(scores, "scores")
+    low, high = _percentile_bootstrap((scores,), _mean, reps, seed, confidence)
+    return float(scores.mean()), low, high
+
+
+def difference_interval(
+    scores_a, scores_b, reps: int = 20_000, seed: int = 0, confidence: float = 0.95
+) -> tuple[float, float, float]:
+    """``(mean_a − mean_b, low, high)``: the difference of two settings' means over seeds.
+
+    The seeds of the two settings are resampled independently (as rliable's
+    ``StratifiedIndependentBootstrap`` does): the runs of one setting are not paired with the
+    other's. The settings are *separated* at this confidence when the interval excludes 0
+    (:func:`separates`).
+    """
+    a, b = _per_seed(scores_a, "scores_a"), _per_seed(scores_b, "scores_b")
+    low, high = _percentile_bootstrap((a, b), _difference_of_means, reps, seed, confidence)
+    return float(a.mean() - b.mean()), low, high
+
+
+def separates(interval: tuple[float, float, float]) -> bool:
+    """True when a :func:`difference_interval` excludes 0 (its low and high have one sign)."""
+    _, low, high = interval
+    return low > 0 or high < 0
+
+
+def _per_seed(scores, name: str) -> np.ndarray:
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.ndim != 1 or len(scores) < 2 or not np.all(np.isfinite(scores)):
+        raise ValueError(
+            f"{name} must be a 1-D array of finite numbers, one per seed, with at least 2 seeds; "
+            f"got shape {scores.shape}."
+        )
+    return scores
+
+
+def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return x.mean(axis=axis)
+
+
+def _difference_of_means(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    return x.mean(axis=axis) - y.mean(axis=axis)
+
+
+def _percentile_bootstrap(samples, statistic, reps: int, seed: int, confidence: float):
+    """(low, high) of the percentile bootstrap of ``statistic(*samples)``, each sample resampled
+    on its own (``paired=False``)."""
+    from scipy.stats import bootstrap
+
+    if all(np.ptp(x) == 0 for x in samples):  # no spread: every resample gives the statistic
+        value = float(statistic(*samples))
+        return value, value
+    result = bootstrap(
+        samples,
+        statistic,
+        n_resamples=reps,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        paired=False,
+        rng=np.random.default_rng(seed),
+    )
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)

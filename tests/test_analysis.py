@@ -288,3 +288,93 @@ def test_std_error_and_mean_se():
     np.testing.assert_allclose(std_error([[0.0, 1.0], [2.0, 1.0]]), [1.0, 0.0])  # per column
     assert np.isnan(std_error([4.0]))  # one seed has no spread to measure
     assert mean_se([1.0, 2.0, 6.0]) == "     3.0 ±   1.5 (n=3)"
+
+
+# ------------------------------------------------------------------ a terminating environment
+def _hopper_agent(n_critics=2, seed=0):
+    import torch
+
+    from minisac.sac import SAC, SACConfig
+
+    torch.manual_seed(seed)
+    return SAC(11, 3, SACConfig(hidden=(16, 16), n_critics=n_critics))
+
+
+def test_critic_vs_monte_carlo_counts_nothing_after_termination():
+    """A random Hopper falls within a few dozen steps: after its terminal step no reward and no
+    entropy bonus may enter G, the last real step's G is its reward alone, and the dead start
+    points are marked (the bias of a critic is taken over the alive ones only)."""
+    from minisac.analysis import critic_bias, critic_vs_monte_carlo, policy_rollouts
+
+    agent, seeds = _hopper_agent(), [0, 1, 2]
+    out = critic_vs_monte_carlo(agent, "Hopper-v5", seeds, start_steps=200, horizon=100)
+    roll = policy_rollouts(agent, "Hopper-v5", seeds, 300)
+    assert roll["terminated"].all() and not out["alive"].all()  # every rollout fell
+    np.testing.assert_array_equal(out["alive"], roll["alive"][:, :200])
+    for i in range(len(seeds)):
+        last = np.flatnonzero(out["alive"][i])[-1]  # the terminal step: G = r, nothing after
+        assert out["mc"][i, last] == pytest.approx(roll["rewards"][i, last])
+        np.testing.assert_array_equal(out["mc"][i, last + 1 :], 0.0)
+    masked = np.where(roll["alive"], roll["log_probs"], 0.0)
+    expected = soft_returns(roll["rewards"], masked, 1.0, 0.99, True)[:, :200]
+    np.testing.assert_allclose(out["mc"], expected)
+    row = critic_bias(agent, "Hopper-v5", seeds, start_steps=200, horizon=100)
+    alive = out["alive"]
+    assert row["points"] == alive.sum()
+    assert row["bias_min"] == pytest.approx((out["q_min"][alive] - out["mc"][alive]).mean())
+    assert row["bias_min"] == pytest.approx(row["mean_q_min"] - row["mean_mc"])
+
+
+# ------------------------------------------------------------------ bootstrap intervals (rliable)
+def test_bootstrap_interval_brackets_the_mean_and_is_seeded():
+    from minisac.analysis import bootstrap_interval
+
+    scores = np.array([1.0, 2.0, 3.0, 4.0, 10.0])
+    mean, low, high = bootstrap_interval(scores)
+    assert mean == pytest.approx(4.0)
+    assert scores.min() <= low < mean < high <= scores.max()
+    assert bootstrap_interval(scores) == (mean, low, high)  # same seed: the same interval
+    assert bootstrap_interval(np.full(5, 2.5)) == (2.5, 2.5, 2.5)  # no spread, no width
+    narrow = bootstrap_interval(scores, confidence=0.5)
+    assert low < narrow[1] <= narrow[2] < high
+
+
+def test_difference_interval_separates_only_what_differs():
+    from minisac.analysis import difference_interval, separates
+
+    a = np.array([10.0, 11.0, 12.0, 10.5, 11.5])
+    far = difference_interval(a, a - 5.0)
+    assert far[0] == pytest.approx(5.0) and separates(far) and far[1] > 0  # sign: a − b
+    assert separates(difference_interval(a - 5.0, a)) and difference_interval(a - 5.0, a)[2] < 0
+    overlapping = difference_interval(a, a[::-1] + 0.1)
+    assert not separates(overlapping) and overlapping[1] < 0 < overlapping[2]
+
+
+@pytest.mark.parametrize("bad", [[1.0], [[1.0, 2.0]], [1.0, np.nan]])
+def test_bootstrap_interval_refuses_what_is_not_one_number_per_seed(bad):
+    from minisac.analysis import bootstrap_interval
+
+    with pytest.raises(ValueError, match="one per seed"):
+        bootstrap_interval(bad)
+
+
+def test_bootstrap_intervals_agree_with_rliable():
+    """The field's reference implementation (rliable 1.2, percentile method, one task) gives the
+    same intervals within the bootstrap's own Monte-Carlo error (3 % of the width here, at
+    20 000 resamples each), for one setting and for the difference of two (resampled
+    independently)."""
+    from rliable import library, metrics
+
+    from minisac.analysis import bootstrap_interval, difference_interval
+
+    a = np.array([0.15, 0.55, 0.6, 0.8, 0.95])
+    b = np.array([0.0, 0.05, 0.05, 0.3, 0.45])
+    ours = {"a": bootstrap_interval(a)[1:], "a-b": difference_interval(a, b)[1:]}
+    _, theirs = library.get_interval_estimates(
+        {"a": a[:, None], "a-b": [a[:, None], b[:, None]]},
+        lambda *x: np.array([metrics.aggregate_mean(x[0]) - (x[1].mean() if len(x) > 1 else 0)]),
+        reps=20_000,
+        random_state=np.random.RandomState(1),
+    )
+    for key, (low, high) in ours.items():
+        np.testing.assert_allclose([low, high], theirs[key][:, 0], atol=0.03 * (high - low))

@@ -13,8 +13,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from minisac.analysis import eval_rows, finished_runs, select_runs, stack_runs
-from minisac.runio import find_results_dir
+from minisac.analysis import eval_rows, finished_runs, parse_run_name, select_runs, stack_runs
+from minisac.runio import find_results_dir, read_csv
 from minisac.sweep import load_sweep
 
 SWEEPS = find_results_dir() / "sweeps"
@@ -72,3 +72,49 @@ def test_alpha_1_policy_is_the_most_random_but_far_from_uniform():
     assert max(final, key=final.get) == 1.0
     assert f"{final[1.0]:.3f}" == "0.035"
     assert f"{np.log(2) - final[1.0]:.2f}" == "0.66"
+
+
+# ---------------------------------------------------------------- the 5-seed sweeps (sections 1.6,
+# 2.1 and 3.1): PointMaze without HER for the temperature, Hopper for the critics and the target
+FIVE_SEED = {
+    "pointmaze_alpha": ("PointMaze_UMaze-v3", 20000, 1000, 20),
+    "hopper_critics": ("Hopper-v5", 30000, 5000, 5),
+    "hopper_tau": ("Hopper-v5", 30000, 5000, 5),
+}
+
+
+@pytest.mark.parametrize("sweep", list(FIVE_SEED))
+def test_five_seed_sweeps_finished_with_the_stated_settings(sweep):
+    """Every planned run finished, 5 seeds per setting, 128 x 128 networks, and the env, steps,
+    warm-up and evaluation episodes that notebook 06 states; the spec in sweeps/ is the one
+    the sweep ran (its copy in the sweep folder)."""
+    env, steps, warmup, episodes = FIVE_SEED[sweep]
+    spec = tomllib.loads((SWEEPS / sweep / "spec.toml").read_text())
+    assert spec == tomllib.loads((SWEEPS.parent.parent / "sweeps" / f"{sweep}.toml").read_text())
+    assert spec["seeds"] == [0, 1, 2, 3, 4]
+    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec["grid"].values())
+    folders = sorted(p.name for p in (SWEEPS / sweep).iterdir() if p.is_dir())
+    assert finished_runs(SWEEPS / sweep) == folders and len(folders) == planned
+    for run in folders:
+        config = json.loads((SWEEPS / sweep / run / "config.json").read_text())
+        assert (config["env_id"], config["steps"], config["her"]) == (env, steps, False)
+        assert (config["sac"]["learning_starts"], config["eval_episodes"]) == (warmup, episodes)
+        assert config["sac"]["hidden"] == [128, 128]
+        assert "command" in config and "git_commit" in config  # provenance beside the run
+
+
+@pytest.mark.parametrize("sweep", ["hopper_critics", "hopper_tau"])
+def test_critic_bias_tables_cover_every_run_and_snapshot(sweep):
+    """critic_bias.csv (written by `minisac critic-bias`, its command in critic_bias.COMMAND.txt)
+    has a row for each snapshot that notebook 06 reads, with Q − G = mean Q − mean G."""
+    command = (SWEEPS / sweep / "critic_bias.COMMAND.txt").read_text()
+    assert "python -m minisac critic-bias" in command and " git " in command
+    for run in finished_runs(SWEEPS / sweep):
+        table = read_csv(SWEEPS / sweep / run / "critic_bias.csv")
+        assert table["step"].astype(int).tolist() == [10000, 20000, 30000]
+        assert (table["points"] > 0).all()
+        np.testing.assert_allclose(
+            table["bias_min"], table["mean_q_min"] - table["mean_mc"], rtol=1e-9, atol=1e-9
+        )
+        if parse_run_name(run).get("n_critics", 2) == 2:
+            assert (table["bias_min"] <= table["bias_first"] + 1e-9).all()  # the min is lower
