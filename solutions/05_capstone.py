@@ -19,8 +19,10 @@
 # Fill in every cell marked `# YOUR CODE HERE`, run it, then run the check below it. Each check
 # runs your code on seeded inputs, compares with its own reference and, when they disagree,
 # names the mistake that most likely explains the difference. Work top to bottom: later pieces
-# use earlier ones. The last check (section 11) re-checks every piece your agent uses, then
-# trains it for 6000 steps (about 2 minutes on a laptop CPU).
+# use earlier ones. The learning check (section 11) re-checks every piece your agent uses, then
+# trains it for 6000 steps (about 2 minutes on a laptop CPU). Section 12 switches one ingredient
+# of your agent off, runs it against your baseline over three seeds (a few minutes) and asks two
+# questions about what you see, graded by hand.
 #
 # Everything is float32 in training; the checks use float64 and compare at 1e-6, which any
 # correct float32-style formula meets in float64. Inputs are never modified in place unless the
@@ -33,6 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
+import minisac.check.ablation as ablation_check
 import minisac.check.stage4 as check
 from minisac.distributions import TanhNormal
 
@@ -561,5 +564,255 @@ check.check_run_capstone(run_capstone)
 # with its clamped log σ, clipped double-Q critics, the three losses, Polyak averaging, a replay
 # buffer that keeps time limits apart from terminal states, deterministic evaluation and the
 # training loop. `minisac.sac` and `minisac.train` are the same algorithm with checkpoints,
-# resumption, HER and batched critics around it. Next: switch one ingredient off (α = 0, τ = 1,
-# one critic) in your own agent and compare with notebook 06's sweeps.
+# resumption, HER and batched critics around it. Next, in section 12: switch one ingredient off
+# (α = 0, τ = 1, one critic) in your own agent and compare it with your baseline.
+
+# %% [markdown]
+# ## 12. Switch one ingredient off
+#
+# Notebook 06 asked what each ingredient of SAC contributes, with minisac's agent. Now ask your
+# own. The three switches:
+#
+# * `"alpha_0"`, no entropy term: α = 0 in the critic's target and in the actor loss, and no
+#   temperature step (there is no α left to tune: leave `log_alpha` as it is and report
+#   `alpha_loss` as 0.0);
+# * `"tau_1"`, no target network: τ = 1, so that after every update the target critic is an
+#   exact copy of the critic;
+# * `"one_critic"`, no clipped double-Q: `critic` and `critic_target` return $Q_1$ alone, shape
+#   `(1, B)`, so that the minimum over critics in your `critic_loss` and `actor_loss` is $Q_1$
+#   itself. `FirstCritic(twin)` wraps one of your `TwinQ`s and returns its first row; the
+#   critic's target and optimiser must then be rebuilt for the new critic.
+#
+# `AblatedAgent(obs_dim, act_dim, ablation, hidden, lr, gamma, tau)` is your `Agent` (it
+# inherits from it) with that one switch applied and nothing else changed: the same order of
+# steps, the same random draws. An unknown name is refused, so that a typo cannot silently run
+# the baseline.
+
+
+# %% minisac={"exercise": "ablated_agent", "points": 3}
+ABLATIONS = ("alpha_0", "tau_1", "one_critic")
+
+
+class FirstCritic(nn.Module):
+    """Q_1 of a TwinQ alone: forward returns (1, B), so a minimum over critics is Q_1 itself."""
+
+    def __init__(self, twin: nn.Module) -> None:
+        super().__init__()
+        ### BEGIN SOLUTION
+        self.twin = twin  # its Q_2 stays in the module but is never used, so it never trains
+        ### END SOLUTION
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """Q_1(obs, act) as one row, shape (1, B)."""
+        ### BEGIN SOLUTION
+        return self.twin(obs, act)[:1]  # (1, B)
+        ### END SOLUTION
+
+
+class AblatedAgent(Agent):
+    """Your Agent with one ingredient switched off: "alpha_0", "tau_1" or "one_critic"."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        ablation: str,
+        hidden: tuple[int, ...] = (256, 256),
+        lr: float = 3e-4,
+        gamma: float = 0.99,
+        tau: float = 0.005,
+    ) -> None:
+        if ablation not in ABLATIONS:
+            raise ValueError(f"ablation must be one of {ABLATIONS}, got {ablation!r}")
+        self.ablation = ablation
+        ### BEGIN SOLUTION
+        no_target = ablation == "tau_1"
+        super().__init__(obs_dim, act_dim, hidden, lr, gamma, tau=1.0 if no_target else tau)
+        if ablation == "one_critic":
+            self.critic = FirstCritic(self.critic)
+            self.critic_target = copy.deepcopy(self.critic)  # a copy of the one critic
+            self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=lr)
+        ### END SOLUTION
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """Agent's update with the switch applied; alpha_loss is 0.0 when α is switched off."""
+        ### BEGIN SOLUTION
+        if self.ablation != "alpha_0":
+            return super().update(batch)  # τ = 1 and the one critic were set up in __init__
+
+        def step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+
+        q_loss = critic_loss(self.critic, self.critic_target, self.actor, batch, 0.0, self.gamma)
+        step(self.critic_optimizer, q_loss)
+        pi_loss, _ = actor_loss(self.actor, self.critic, batch["obs"], 0.0)
+        step(self.actor_optimizer, pi_loss)
+        polyak_update(self.critic_target, self.critic, self.tau)  # no temperature step: no α
+        return {"q_loss": q_loss.item(), "actor_loss": pi_loss.item(), "alpha_loss": 0.0}
+        ### END SOLUTION
+
+
+# %% minisac={"check": "ablated_agent"}
+ablation_check.check_ablated_agent(AblatedAgent)
+
+
+# %% [markdown]
+# ### The runner
+#
+# `run_ablation(make_env, steps, seed, ablation)` is your `run_capstone` with a choice of agent:
+# your `Agent` when `ablation` is `None` (the baseline), else your `AblatedAgent` with that
+# switch. Both run at the settings of notebook 06's sweeps, so that a run is short: 64 × 64
+# networks (`ABLATION_HIDDEN`), an evaluation of `ABLATION_EVAL_EPISODES` = 5 episodes every
+# `ABLATION_EVAL_EVERY` = 1000 steps, and otherwise as in section 11 (seed torch first,
+# `LEARNING_STARTS`, batch size 256, a buffer as large as the run). Return `(agent,
+# evaluations)`. The check runs the baseline and each ablation for a few steps on a probe
+# environment, then checks one more update of each agent: the switch must reach the agent that
+# trains.
+
+
+# %% minisac={"exercise": "run_ablation", "points": 2}
+ABLATION_HIDDEN = (64, 64)  # as notebook 06's sweeps: a run of 6000 steps in under a minute
+ABLATION_EVAL_EVERY, ABLATION_EVAL_EPISODES = 1000, 5
+
+
+def run_ablation(make_env, steps: int, seed: int = 0, ablation: str | None = None):
+    """Your Agent (``ablation`` None) or AblatedAgent, trained; returns (agent, evaluations)."""
+    ### BEGIN SOLUTION
+    env, eval_env = make_env(), make_env()
+    torch.manual_seed(seed)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    if ablation is None:
+        agent = Agent(obs_dim, act_dim, ABLATION_HIDDEN)
+    else:
+        agent = AblatedAgent(obs_dim, act_dim, ablation, ABLATION_HIDDEN)
+    buffer = ReplayBuffer(obs_dim, act_dim, capacity=steps)
+    evaluations = train(
+        env,
+        eval_env,
+        agent,
+        buffer,
+        steps=steps,
+        learning_starts=LEARNING_STARTS,
+        batch_size=256,
+        eval_every=ABLATION_EVAL_EVERY,
+        eval_episodes=ABLATION_EVAL_EPISODES,
+        seed=seed,
+    )
+    return agent, evaluations
+    ### END SOLUTION
+
+
+# %% minisac={"check": "run_ablation"}
+ablation_check.check_run_ablation(run_ablation)
+
+# %% [markdown]
+# ### Your experiment
+#
+# Choose your switch in the next cell (`ABLATION`), then run it and the two after it: your
+# baseline and your ablated agent, each over `ABLATION_SEEDS`, three seeds of
+# `ABLATION_STEPS` = 6000 steps. **Budget: six runs of about 40 seconds each, about 4 minutes
+# on a laptop CPU** (the solution's runs took 35–54 s of CPU time each on one core of a shared
+# 2-core server). The curves stay in `curves`, so trying a second switch only needs `ABLATION`
+# changed and the second cell run again. These three cells are not graded automatically (the
+# grader skips them, tag `grade:skip`); the two questions after them are graded by hand.
+
+# %% tags=["grade:skip"]
+import time
+
+import gymnasium as gym
+import matplotlib.pyplot as plt
+
+from minisac.runio import find_results_dir, read_csv
+
+ABLATION = "tau_1"  # your switch: "alpha_0", "tau_1" or "one_critic"
+ABLATION_SEEDS = (0, 1, 2)
+ABLATION_STEPS = 6000
+
+
+def make_pendulum():
+    return gym.make("Pendulum-v1")
+
+
+def run_seeds(ablation: str | None) -> list[list[tuple[int, float]]]:
+    """The evaluations of run_ablation for each seed, one line printed per run."""
+    runs = []
+    for seed in ABLATION_SEEDS:
+        start = time.monotonic()
+        _, evaluations = run_ablation(make_pendulum, ABLATION_STEPS, seed, ablation)
+        runs.append(evaluations)
+        seconds = time.monotonic() - start
+        print(f"{ablation or 'baseline'}, seed {seed}: {evaluations[-1][1]:.0f} ({seconds:.0f} s)")
+    return runs
+
+
+curves = {"baseline": run_seeds(None)}
+
+# %% tags=["grade:skip"]
+curves[ABLATION] = run_seeds(ABLATION)
+
+# %% tags=["grade:skip"]
+# minisac's own agent with the same settings and switches: notebook 06's sweeps (3 seeds each).
+SHIPPED = {
+    "baseline": ("pendulum_alpha", "alpha=auto"),
+    "alpha_0": ("pendulum_alpha", "alpha=0.0"),
+    "tau_1": ("pendulum_tau", "tau=1.0"),
+    "one_critic": ("pendulum_critics", "n_critics=1"),
+}
+
+
+def shipped_mean(label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Steps and the mean evaluation return over the shipped sweep's seeds, up to ABLATION_STEPS."""
+    sweep, name = SHIPPED[label]
+    folder = find_results_dir() / "sweeps" / sweep
+    runs = [read_csv(folder / f"{name}__seed={seed}" / "eval.csv") for seed in (0, 1, 2)]
+    steps = runs[0]["step"]
+    keep = steps <= ABLATION_STEPS
+    return steps[keep], np.mean([run["mean_return"][keep] for run in runs], axis=0)
+
+
+fig, ax = plt.subplots(figsize=(8, 4.5))
+for i, (label, runs) in enumerate(curves.items()):
+    color = f"C{i}"
+    steps = [step for step, _ in runs[0]]
+    returns = np.array([[value for _, value in run] for run in runs])  # (seeds, evaluations)
+    for row in returns:
+        ax.plot(steps, row, color=color, alpha=0.3, lw=1)
+    ax.plot(steps, returns.mean(axis=0), "o-", color=color, lw=2, label=f"your {label}")
+    ax.plot(*shipped_mean(label), "--", color=color, alpha=0.6, label=f"minisac's {label}")
+ax.set(xlabel="environment steps", ylabel="mean evaluation return (5 episodes)")
+ax.set_title("Pendulum-v1: your agent, thin lines one seed each, thick their mean")
+ax.legend(fontsize=8, loc="lower right")
+plt.show()
+for label, runs in curves.items():
+    last = np.array([run[-1][1] for run in runs])
+    seeds = ", ".join(f"{x:.0f}" for x in last)
+    print(f"{label:>10}: last evaluation {last.mean():7.1f} on average (seeds: {seeds})")
+
+# %% [markdown]
+# ### Two questions, graded by hand
+#
+# Answer each in a few sentences, in your own words, in the cell below it, from **your** plot
+# and numbers (a measured number beats an adjective). Your instructor grades them against a
+# rubric; in the course's question bank they are `ex-ablation-evidence` and
+# `ex-ablation-mechanism`.
+#
+# **Question 1** (`ex-ablation-evidence`, 4 points). You trained your own agent with one
+# ingredient of SAC switched off (α = 0, τ = 1 or one critic) and your baseline, three seeds
+# each, on Pendulum-v1. From your plot and numbers: what did the switch change (the final
+# return, how fast the agent learned, how much the seeds disagree), and is that difference
+# larger than the spread between your seeds? Say what three seeds of 6000 steps can and cannot
+# show, and what you would run to be sure.
+
+# %% [markdown] minisac={"answer": "ex-ablation-evidence"}
+# *Your answer here.*
+
+# %% [markdown]
+# **Question 2** (`ex-ablation-mechanism`, 4 points). Explain, from what the ingredient you
+# switched off does inside one update, why switching it off had the effect you measured, or why
+# it had little effect on Pendulum. Name a quantity you could log during training to watch that
+# mechanism at work, and say what you expect it to show with and without the ingredient.
+
+# %% [markdown] minisac={"answer": "ex-ablation-mechanism"}
+# *Your answer here.*

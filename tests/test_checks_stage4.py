@@ -21,12 +21,13 @@ SOLUTION = Path(__file__).resolve().parents[1] / "solutions" / "05_capstone.py"
 
 
 def solution_cells() -> list[tuple[dict, str]]:
-    """(minisac metadata, source) of every code cell of the solution sheet."""
+    """(minisac metadata, source) of every code cell of the solution sheet, except those the
+    grader skips too (tag ``grade:skip``: the ablation experiment, minutes of training)."""
     notebook = jupytext.read(SOLUTION)
     return [
         (cell.metadata.get("minisac", {}), cell.source)
         for cell in notebook.cells
-        if cell.cell_type == "code"
+        if cell.cell_type == "code" and "grade:skip" not in cell.metadata.get("tags", [])
     ]
 
 

@@ -9,6 +9,10 @@
 An overrides CSV (columns ``student, exercise, points`` and optionally ``notebook`` and
 ``comment``; ``exercise`` may be ``<notebook>/<exercise>``) is merged last, so manual grades
 always win; the row keeps its automatic status and the message says what was overridden.
+A row for an exercise the grader did not grade (an explanatory question graded by hand, as
+``python -m minisac.questions`` releases them) adds that exercise when it gives ``max_points``:
+status ``manual``, counted in the totals, a column of its own in the wide CSV; points outside
+0 to ``max_points`` are refused.
 """
 
 from __future__ import annotations
@@ -45,6 +49,9 @@ LONG_COLUMNS = [
     "message",
     "duration",
 ]
+
+MANUAL_STATUS = "manual"  # an exercise graded only by hand, added by a row of the overrides CSV
+MANUAL_NOTEBOOK = "explanatory"  # its notebook when the row names none (as minisac.questions)
 
 
 class OverrideError(ValueError):
@@ -103,11 +110,35 @@ def apply_overrides(
                 for i, r in enumerate(merged[student])
                 if r.exercise == exercise and (not notebook or r.notebook == notebook)
             ]
+            where = f"{overrides}, line {number}"
+            max_points = _max_points(row, overrides, number)
+            if not hits and max_points is not None:  # graded only by hand: a row of its own
+                merged[student].append(
+                    _manual_result(
+                        student,
+                        notebook or MANUAL_NOTEBOOK,
+                        exercise,
+                        points,
+                        max_points,
+                        comment,
+                        where,
+                    )
+                )
+                continue
             if len(hits) != 1:
-                what = "no such exercise" if not hits else "ambiguous; add a notebook column"
+                what = (
+                    "no such exercise (a question graded only by hand needs a max_points column)"
+                    if not hits
+                    else "ambiguous; add a notebook column"
+                )
                 warnings.append(f"{overrides}, line {number}: {exercise!r} for {student!r}: {what}")
                 continue
             old = merged[student][hits[0]]
+            if old.status == MANUAL_STATUS:  # a later row for the same question wins
+                merged[student][hits[0]] = _manual_result(
+                    student, old.notebook, exercise, points, old.max_points, comment, where
+                )
+                continue
             note = f"Manual grade: {points:g}/{old.max_points:g}" + (
                 f" ({comment})" if comment else ""
             )
@@ -116,14 +147,49 @@ def apply_overrides(
     return merged, warnings
 
 
+def _max_points(row: dict, overrides: Path, number: int) -> float | None:
+    """The row's ``max_points`` (a positive number), or None where the column is empty or absent."""
+    text = (row.get("max_points") or "").strip()
+    if not text:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise OverrideError(
+            f"{overrides}, line {number}: max_points {text!r} is not a number"
+        ) from None
+    if not value > 0:
+        raise OverrideError(f"{overrides}, line {number}: max_points must be positive, got {text}")
+    return value
+
+
+def _manual_result(
+    student: str,
+    notebook: str,
+    exercise: str,
+    points: float,
+    max_points: float,
+    comment: str,
+    where: str,
+) -> Result:
+    """The row of an exercise graded only by hand; points outside 0 to max_points are refused."""
+    if not 0 <= points <= max_points:
+        raise OverrideError(
+            f"{where}: {points:g} points for {exercise!r} is outside 0 to {max_points:g} "
+            "(its max_points)"
+        )
+    message = f"Manual grade: {points:g}/{max_points:g}" + (f" ({comment})" if comment else "")
+    return Result(student, notebook, exercise, points, max_points, MANUAL_STATUS, message, 0.0)
+
+
 def _column(r: Result) -> str:
     return f"{r.notebook}/{r.exercise}"
 
 
 def _columns(release: list[ReleasedNotebook] | None, results: dict[str, list[Result]]) -> list[str]:
-    if release:
-        return [ex.key for rnb in release for ex in rnb.exercises]
-    seen: dict[str, None] = {}
+    """The released exercises in release order (if given), then any other graded column (the
+    exercises graded only by hand), in the order first seen."""
+    seen: dict[str, None] = dict.fromkeys(ex.key for rnb in release or [] for ex in rnb.exercises)
     for rows in results.values():
         for r in rows:
             seen.setdefault(_column(r))

@@ -14,10 +14,14 @@ writes three files into DIR:
   student, fill in ``student`` and ``points`` (and a ``comment``, shown to the student), and
   pass it to ``python -m minisac.grade report --overrides FILE``.
 
-Limitation, as of this writing: the grader's ``apply_overrides`` (minisac/grade/report.py) only
-overrides exercises that it graded automatically, and warns "no such exercise" for any other
-row, so it skips these rows until it learns to add a manual-only exercise from a row with
-``max_points``. Until then the filled-in CSV is the record of these grades.
+The grader's ``apply_overrides`` (minisac/grade/report.py) adds each such row to the student's
+grades as an exercise graded by hand (status ``manual``, its ``max_points`` counted in the
+total), since the grader has no automatic grade for it; a row without ``max_points`` for an
+exercise the grader did not grade is still reported as "no such exercise".
+
+The capstone's ablation questions (``--notebook 08``) are answered in the capstone sheet itself
+(exercises/05_capstone, section 12), in the markdown cells whose metadata ``minisac.answer`` is
+the question's id.
 """
 
 from __future__ import annotations
