@@ -178,3 +178,31 @@ def test_report_prints_the_saved_tables(defaults, tmp_path, capsys):
     path.write_text(json.dumps(record))
     assert defaults.main(["--report", str(path)]) == {}
     assert "load 1.5" in capsys.readouterr().out
+
+
+def test_readme_defaults_table_quotes_the_shipped_benchmark():
+    """Every cell of README's "At the defaults a user gets" table is the shipped JSON's number:
+    minisac / SB3 steps per second and their ratio, at the defaults and at one thread, under
+    both profiles (bench/results_defaults_{default,avx2}.json)."""
+    import json
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text()
+    table = readme[readme.index("**At the defaults a user gets**") :]
+    table = table[table.index("| Pendulum-v1") : table.index("\n\n", table.index("| Pendulum-v1"))]
+    results = {
+        p: json.loads((root / "bench" / f"results_defaults_{p}.json").read_text())["rows"]
+        for p in ("default", "avx2")
+    }
+    for line in table.splitlines():
+        env = line.split("|")[1].strip().removesuffix(" (HER)")
+        cells = re.findall(r"([\d.]+) (?:against|/) ([\d.]+): \**([\d.]+)×", line)
+        assert len(cells) == 4, line
+        settings = [("default", "defaults"), ("default", "1 thread")]
+        settings += [("avx2", "defaults"), ("avx2", "1 thread")]
+        for (profile, setting), cell in zip(settings, cells, strict=True):
+            (row,) = [r for r in results[profile] if (r["env"], r["setting"]) == (env, setting)]
+            expected = (row["minisac_steps_per_s"], row["sb3_steps_per_s"], row["ratio"])
+            assert [f"{x:.1f}" for x in expected[:2]] + [f"{expected[2]:.2f}"] == list(cell)
