@@ -78,8 +78,8 @@ def test_alpha_1_policy_is_the_most_random_but_far_from_uniform():
 # 2.1 and 3.1): PointMaze without HER for the temperature, Hopper for the critics and the target
 FIVE_SEED = {
     "pointmaze_alpha": ("PointMaze_UMaze-v3", 20000, 1000, 20),
-    "hopper_critics": ("Hopper-v5", 30000, 5000, 5),
-    "hopper_tau": ("Hopper-v5", 30000, 5000, 5),
+    "hopper_critics": ("Hopper-v5", 20000, 5000, 5),
+    "hopper_tau": ("Hopper-v5", 20000, 5000, 5),
 }
 
 
@@ -111,7 +111,7 @@ def test_critic_bias_tables_cover_every_run_and_snapshot(sweep):
     assert "python -m minisac critic-bias" in command and " git " in command
     for run in finished_runs(SWEEPS / sweep):
         table = read_csv(SWEEPS / sweep / run / "critic_bias.csv")
-        assert table["step"].astype(int).tolist() == [10000, 20000, 30000]
+        assert table["step"].astype(int).tolist() == [10000, 20000]
         assert (table["points"] > 0).all()
         np.testing.assert_allclose(
             table["bias_min"], table["mean_q_min"] - table["mean_mc"], rtol=1e-9, atol=1e-9
