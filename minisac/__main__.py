@@ -307,6 +307,7 @@ def run_critic_bias(args: argparse.Namespace) -> int:
     and the command line, commit and date into the sweep's ``critic_bias.COMMAND.txt``."""
     import csv
     import datetime
+    import shlex
     from pathlib import Path
 
     import torch
@@ -329,7 +330,7 @@ def run_critic_bias(args: argparse.Namespace) -> int:
             writer.writerows(rows)
         print(f"{name}: bias_min at steps {args.steps}:", [round(r["bias_min"], 2) for r in rows])
     date = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    command = " ".join(["python", "-m", "minisac", *sys.argv[1:]])
+    command = shlex.join(["python", "-m", "minisac", *args.argv])
     provenance = sweep_dir / "critic_bias.COMMAND.txt"
     provenance.write_text(f"{date}  git {git_commit()}  {command}\n")
     print(f"wrote critic_bias.csv in {len(names)} runs of {sweep_dir}, and {provenance}")
@@ -356,6 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for provenance files
     _, run, _ = COMMANDS[args.command]
     try:
         return run(args)

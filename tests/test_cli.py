@@ -172,3 +172,51 @@ def test_sigint_then_resume_continues_exactly(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     for name in ("progress.csv", "eval.csv"):
         assert rows(tmp_path / "a" / name) == rows(tmp_path / "b" / name)
+
+
+def test_critic_bias_writes_a_table_per_finished_run(tmp_path, capsys):
+    """`minisac critic-bias SWEEP`: one critic_bias.csv per finished run (a row per snapshot,
+    the numbers critic_bias_table computes, bit for bit on the same machine) and the command
+    with its commit and date in critic_bias.COMMAND.txt; an unfinished sweep is refused."""
+    from minisac.analysis import BIAS_COLUMNS, critic_bias_table
+    from minisac.runio import read_csv
+
+    sweep = tmp_path / "sweep"
+    (sweep / "spec.toml").parent.mkdir()
+    (sweep / "spec.toml").write_text('name = "s"\nenv = "Pendulum-v1"\nsteps = 200\n')
+    sac = SACConfig(hidden=(16, 16), batch_size=16, learning_starts=100, buffer_size=1000)
+    config = TrainConfig(
+        "Pendulum-v1",
+        200,
+        out=str(sweep / "n_critics=2__seed=0"),
+        sac=sac,
+        eval_every=100,
+        eval_episodes=1,
+        snapshot_every=100,
+        progress_bar=False,
+    )
+    train(config)
+    argv = ["critic-bias", str(sweep), "--steps", "100", "200", "--rollout-seeds", "3", "4"]
+    assert main([*argv, "--start-steps", "20", "--horizon", "30"]) == 0
+    table = read_csv(sweep / "n_critics=2__seed=0" / "critic_bias.csv")
+    assert list(table) == BIAS_COLUMNS and table["step"].tolist() == [100, 200]
+    expected = critic_bias_table(sweep / "n_critics=2__seed=0", [100, 200], [3, 4], 20, 30)
+    assert table["bias_min"].tolist() == [row["bias_min"] for row in expected]
+    assert table["points"].tolist() == [40, 40]  # Pendulum never terminates: 2 x 20 points
+    command = (sweep / "critic_bias.COMMAND.txt").read_text()
+    assert " git " in command and "python -m minisac critic-bias" in command
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "spec.toml").write_text('name = "e"\nsteps = 200\n')
+    code, err = run_cli(
+        [
+            "critic-bias",
+            str(tmp_path / "empty"),
+            *argv[2:],
+            "--start-steps",
+            "20",
+            "--horizon",
+            "30",
+        ],
+        capsys,
+    )
+    assert code == 2 and "no finished runs" in err
