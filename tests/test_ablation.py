@@ -120,12 +120,13 @@ BUGS = {
 }
 
 
+@pytest.mark.parametrize("seed", [0, 3])  # 0: the seed validate grades broken solutions with
 @pytest.mark.parametrize("bug", sorted(BUGS))
-def test_agent_bug_is_named(bug):
+def test_agent_bug_is_named(bug, seed):
     mutation, named = BUGS[bug]
     names = namespace({"ablated_agent": mutation})
     with pytest.raises(CheckFailed) as failure:
-        check.check_ablated_agent(names["AblatedAgent"], seed=3)
+        check.check_ablated_agent(names["AblatedAgent"], seed=seed)
     assert named in str(failure.value), str(failure.value)
 
 

@@ -132,28 +132,43 @@ def _actor_loss(draws, after_q: torch.Tensor, alpha: float) -> float:
     return float((alpha * draws["lp"] - after_q.min(dim=0).values).mean())
 
 
-def _changed_entries(before: dict, after: dict) -> int:
-    return sum(not torch.equal(before[key], after[key]) for key in before)
+def _inert_entries(critic: Any, obs: torch.Tensor, act: torch.Tensor) -> tuple[int, int]:
+    """How many of the critic's state-dict tensors leave its output unchanged when shifted by
+    ±10 (each in turn, then restored), and how many it has. Only calls the critic."""
+    original = {key: value.detach().clone() for key, value in critic.state_dict().items()}
+    with torch.no_grad():
+        base = to_numpy(critic(obs, act))
+    inert = 0
+    try:
+        for key in original:
+            moved = False
+            for shift in (-10.0, 10.0):
+                critic.load_state_dict({**original, key: original[key] + shift})
+                with torch.no_grad():
+                    moved = moved or not np.allclose(to_numpy(critic(obs, act)), base)
+            inert += not moved
+    finally:
+        critic.load_state_dict(original)
+    return inert, len(original)
 
 
-def _state_dict(module: Any) -> dict[str, torch.Tensor]:
-    return {k: v.detach().double().clone() for k, v in module.state_dict().items()}
+def _check_one_critic_alone(exercise: str, agent: Any, batch: dict, one: int) -> None:
+    """A one-row critic as big as a twin whose output depends on both networks mixes two.
 
-
-def _check_one_critic_alone(exercise: str, before: dict, after: dict, one: int) -> None:
-    """A one-row critic as big as a twin, all of whose tensors moved, still mixes two critics.
-
-    A one critic built as "Q_1 of a TwinQ" holds Q_2 too, but Q_2 never receives a gradient, so
-    half of its tensors stay as they were; a min (or mean) of the twin's two outputs trains both.
+    A one critic built as "Q_1 of a TwinQ" holds Q_2 too, but Q_2's half of its tensors never
+    affects the output; a min (or mean) of the twin's two outputs depends on both halves.
     """
-    size = sum(v.numel() for v in after.values())
-    if size == 2 * one and _changed_entries(before, after) == len(after):
+    size = sum(int(np.prod(tuple(v.shape))) for v in agent.critic.state_dict().values())
+    if size != 2 * one:
+        return  # a critic of one network's size holds one network: nothing to mix
+    inert, total = _inert_entries(agent.critic, batch["obs"], batch["action"])
+    if inert < total / 2:
         raise CheckFailed(
             f"{exercise}: your one critic returns one row, but its output depends on both of "
-            "the twin's networks: every one of their parameters moved in one critic step.\n"
-            "Likely mistake: the single critic still takes a min (or a mean) of two, "
-            "twin(obs, act).min(dim=0, keepdim=True); that is clipped double-Q again. Return "
-            "Q_1 alone, twin(obs, act)[:1]."
+            f"the twin's networks (only {inert} of its {total} parameter tensors can be changed "
+            "without changing it; Q_2's half should be).\nLikely mistake: the single critic "
+            "still takes a min (or a mean) of two, twin(obs, act).min(dim=0, keepdim=True); that "
+            "is clipped double-Q again. Return Q_1 alone, twin(obs, act)[:1]."
         )
 
 
@@ -174,6 +189,8 @@ def _check_update(
     rng = np.random.default_rng(seed)
     batch = {k: v.float() for k, v in stage4._batch(rng, 32, _OBS, act_dim).items()}
     _check_critic_rows(exercise, agent, ablation, batch)
+    if ablation == "one_critic" and one_critic_size is not None:
+        _check_one_critic_alone(exercise, agent, batch, one_critic_size)
     log_alpha = float(to_numpy(agent.log_alpha).reshape(-1)[0])
     alpha = float(np.exp(log_alpha))
     used = 0.0 if ablation == "alpha_0" else alpha
@@ -181,7 +198,6 @@ def _check_update(
         "target": stage4._state(agent.critic_target),
         "critic": stage4._state(agent.critic),
         "actor": stage4._state(agent.actor),
-        "critic_entries": _state_dict(agent.critic),
         "log_alpha": log_alpha,
     }
     draws = stage4._draws(agent, batch, seed + 2)  # a' then ã, as the update draws them
@@ -194,9 +210,6 @@ def _check_update(
     _check_losses(exercise, got, batch, draws, after_q, ablation, alpha, used, gamma)
     _check_temperature(exercise, agent, got, ablation, before["log_alpha"])
     _check_moved(exercise, agent, before)
-    if ablation == "one_critic" and one_critic_size is not None:
-        after = _state_dict(agent.critic)
-        _check_one_critic_alone(exercise, before["critic_entries"], after, one_critic_size)
     _check_target(exercise, agent, before["target"], ablation, tau)
 
 
