@@ -94,3 +94,12 @@ plt.show()
 # wrote its pieces in exercise 01.
 #
 # When you are done you have written every line of a working SAC except the environment.
+#
+# ## 4. Then switch one ingredient off
+#
+# The sheet's last section turns your agent into an experiment: `AblatedAgent` is your `Agent`
+# with α = 0, τ = 1 or one critic (its check names a switch that was not applied: an entropy
+# term left in the target, a target that is not copied, a single critic that is still a minimum
+# of two), and `run_ablation` trains it and your baseline over three seeds of 6000 steps with
+# 64 × 64 networks, the settings of notebook 06's sweeps, in about four minutes on a laptop CPU.
+# Two questions about your curves, what they show and why, are graded by hand against a rubric.
