@@ -333,6 +333,52 @@ print(
 assert UNTRAINED == run_episodes(untrained, ENV_ID, episodes=1, seed=100_000)["returns"][0]
 
 # %% [markdown]
+# **Would normalised observations remove the saturation?** The usual remedy is to standardise
+# every input with a mean and variance estimated from the data, as Stable-Baselines3's
+# `VecNormalize` does (version 2.9.2, defaults: $\mathrm{clip}((s - \bar s)/\sqrt{\sigma^2 +
+# 10^{-8}}, -10, 10)$ with running statistics). Here the statistics are those of one 1000-step
+# episode of random torques, what a random warm-up would collect, and the same untrained actor is
+# fed the standardised states of its own episode above.
+
+# %% tolerance={"rel": 0.002}
+rng = np.random.default_rng(0)
+obs, _ = env.reset(seed=0)
+played, done = [obs], False
+while not done:  # one random-torque episode: numpy and MuJoCo only, the same on every CPU
+    obs, _, terminated, truncated, _ = env.step(bounds.to_env(rng.uniform(-1, 1, 17)))
+    played, done = played + [obs], terminated or truncated
+played = np.stack(played)  # (1001, 348)
+standardised = (np.stack(seen) - played.mean(axis=0)) / np.sqrt(played.var(axis=0) + 1e-8)
+standardised = np.clip(standardised, -10, 10).astype(np.float32)  # (1001, 348)
+with torch.no_grad():
+    mean_n, log_std_n = untrained.actor.mean_and_log_std(torch.as_tensor(standardised))
+edge_n = (torch.tanh(mean_n).abs() > 0.95).float().mean().item()
+bound_n = ((log_std_n < -4.5) | (log_std_n > 1.5)).float().mean().item()
+
+
+def under(share, step=0.05):
+    # A share (0.012) as the bound "under 5%", which a drift of a point cannot change.
+    return f"under {max(math.ceil(round(share / step, 9)), 1) * step:.0%}"
+
+
+print(
+    "the same actor on standardised inputs: |tanh(mu)| > 0.95 in",
+    stable(edge_n, share_spread, under),
+    "of all outputs, log sigma within 0.5 of a bound in",
+    stable(bound_n, share_spread, under),
+)
+assert edge_n < 0.05 < 0.4 < at_edge and bound_n < 0.05  # "removes the saturation"
+
+# %% [markdown]
+# Standardised, the inputs of a freshly initialised network are of order 1 and its outputs stay
+# away from the edges: the saturation above is the raw observations' doing, and normalisation
+# removes it. Whether it makes *learning* faster or better on this task is a different question,
+# and this course has not measured it: that needs several seeds of full-length runs with and
+# without normalisation (each of the shipped run's length takes hours on a laptop CPU), and the
+# normaliser's statistics saved with the agent for evaluation. Note also what would be lost: the
+# bang-bang start that makes an untrained actor score well above random torques.
+
+# %% [markdown]
 # ## 2. The shipped run
 #
 # `results/humanoidstandup_sac_s0` is SAC with the paper's settings: two hidden layers of 256,
