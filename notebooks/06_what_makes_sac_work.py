@@ -10,26 +10,38 @@
 # # 06 · What makes SAC work
 #
 # Notebooks 01 to 05 built SAC and ran it. This one takes it apart again, one ingredient at a
-# time, and asks what each contributes. The evidence is four shipped sweeps, each a grid of
-# settings × 3 seeds, **all on `Pendulum-v1`** (swing a pendulum up and hold it there: 3
+# time, and asks what each contributes. It asks twice.
+#
+# **First, from the inside, on `Pendulum-v1`** (swing a pendulum up and hold it there: 3
 # observations $(\cos\theta, \sin\theta, \dot\theta)$, one torque in $[-2, 2]$, reward
 # $-(\theta^2 + 0.1\,\dot\theta^2 + 0.001\,u^2)$ per step, 200 steps per episode, so returns lie
-# between about $-1600$ and $0$). Every run uses 64 × 64 networks, 8000 environment steps, 1000
-# random warm-up steps, and an evaluation of 5 deterministic episodes every 1000 steps; each
-# keeps its agent every 1000 steps (`snapshots/`), so we can go back and question the critic and
-# the policy at any point of training.
+# between about $-1600$ and $0$). Four small sweeps, a grid of settings × 3 seeds each: 64 × 64
+# networks, 8000 environment steps, 1000 random warm-up steps, an evaluation of 5 deterministic
+# episodes every 1000 steps, and the agent kept every 1000 steps (`snapshots/`), so we can go
+# back and question the critic and the policy at any point of training. Pendulum is cheap enough
+# for that, but too easy to show what the ingredients are *for*: its reward is dense and the
+# random warm-up already visits much of its state space. On Pendulum, $\alpha = 0$ learns as
+# well as the automatic temperature and one critic cannot be told from two. That is a finding
+# about Pendulum, not about SAC.
+#
+# **Second, where each ingredient should matter, with 5 seeds per setting and a confidence
+# interval on every comparison**: entropy and exploration on the sparse-reward PointMaze of
+# notebook 04, without HER (section 1.6); the target network and clipped double-Q on
+# `Hopper-v5`, a MuJoCo locomotion task whose critics must generalise over an 11-dimensional
+# state (sections 2.1 and 3.1). These runs are short (20 000 steps), so they answer "does the
+# ingredient make a difference that five seeds can see early in training?", not "how well does
+# SAC do in the end?".
 #
 # 1. **Entropy regularisation**: fixed temperatures $\alpha \in \{0, 0.05, 0.2, 1\}$ against the
 #    automatic one; how $\alpha$ and the policy's entropy move; the target entropy; what the
-#    entropy bonus does to exploration, to the return and to robustness;
-# 2. **target networks**: $\tau = 1$ (none), $0.005$ (SAC's default) and $0.0005$;
+#    entropy bonus does to exploration, to the return and to robustness; then $\alpha = 0$
+#    against the automatic temperature on the maze;
+# 2. **target networks**: $\tau = 1$ (none), $0.005$ (SAC's default) and $0.0005$; then $\tau = 1$
+#    against $0.005$ on Hopper;
 # 3. **Q-function stability**: one critic against clipped double-Q, measured the honest way:
-#    the critic's $Q(s,a)$ against Monte-Carlo soft returns of the same policy;
+#    the critic's $Q(s,a)$ against Monte-Carlo soft returns of the same policy, on Pendulum and
+#    on Hopper;
 # 4. a short quiz.
-#
-# The PointMaze of notebook 04 has no such sweep (one run of its SAC takes far longer than one of
-# these), so everything measured here is about Pendulum; notebook 04 shows the maze, where
-# exploration is a matter of reaching the goal at all.
 #
 # **Bands.** Every curve is the mean over the seeds of its setting. The shaded band is ± one
 # standard error of that mean (sample standard deviation / $\sqrt n$) when the setting has at
@@ -37,6 +49,17 @@
 # $n$. `minisac.plots.plot_bands` draws the return curves, `plot_band` the other curves and
 # `seed_band` the error bars, all with this one rule. Three seeds is few: read a band as "how
 # much the seeds disagree", not as a confidence interval.
+#
+# **Intervals** (sections 1.6, 2.1 and 3.1). Each run is summarised by one number: its mean
+# over its last three evaluations, or its critic's mean bias at a snapshot. A setting's interval
+# is the 95 % percentile bootstrap of the mean over its 5 seeds
+# (`minisac.analysis.bootstrap_interval`, 20 000 resamples, seeded; the method of rliable,
+# Agarwal et al. 2021, which the tests check it against), and a difference between two settings
+# gets an interval of its own, the two settings' seeds resampled independently
+# (`difference_interval`). Two settings are *separated* when the interval of their difference
+# excludes 0; otherwise the comparison is *inconclusive*, and the text says so. Five seeds give
+# wide intervals, and at $n = 5$ the percentile bootstrap tends to be too narrow rather than too
+# wide: a separation that only just excludes 0 is weak evidence.
 #
 # **Numbers in the text.** Where a paragraph quotes a number, a code cell computes it from the
 # shipped runs (or from a rollout of their saved agents) and writes the paragraph, with an
@@ -46,6 +69,7 @@
 
 # %%
 import math
+import shlex
 import tomllib
 
 import matplotlib.pyplot as plt
@@ -54,12 +78,16 @@ import torch
 from IPython.display import Markdown, display
 
 from minisac.analysis import (
+    bootstrap_interval,
+    critic_bias_table,
     critic_vs_monte_carlo,
+    difference_interval,
     eval_rows,
     finished_runs,
     mean_se,
     policy_rollouts,
     select_runs,
+    separates,
     stack_runs,
     std_error,
 )
@@ -72,7 +100,7 @@ from minisac.train import load_agent
 torch.set_num_threads(1)
 plt.rcParams["figure.dpi"] = 80
 ENV_ID = "Pendulum-v1"
-ENV_NOTE = "Pendulum-v1"  # every figure of this notebook is from this environment
+ENV_NOTE = "Pendulum-v1"  # the figures of sections 1.1-1.5, 2 and 3 (1.6, 2.1, 3.1 say theirs)
 
 SWEEPS = find_results_dir() / "sweeps"  # results/ beside notebooks/
 # The runs this notebook reads: every run of the four sweeps whose eval.csv reached the sweep's
@@ -103,6 +131,29 @@ def setting_runs(sweep, key, value, baseline):
 def shown(x, digits=3):
     # A number read from the shipped files, to `digits` significant figures, with a minus sign.
     return significant(digits)(x).replace("-", "−")
+
+
+def with_interval(ci, digits=2):
+    # "0.62 [0.41, 0.80]": a mean over seeds and its 95 % bootstrap interval (from shipped files)
+    mean, low, high = ci
+    return f"{shown(mean, digits)} [{shown(low, digits)}, {shown(high, digits)}]"
+
+
+def last_evals(sweep_dir, names, column, steps):
+    # per run, the mean of eval.csv's `column` over the evaluations at `steps` (n_runs,)
+    at, values = stack_runs(sweep_dir, names, column, file="eval.csv")
+    assert set(steps) <= set(at.tolist()), f"{sweep_dir.name} has no evaluation at some of {steps}"
+    return values[:, np.isin(at, steps)].mean(axis=1)
+
+
+def print_spec(sweep_dir):
+    # the sweep's own copy of its spec and its COMMAND.txt; returns the spec
+    spec = tomllib.loads((sweep_dir / "spec.toml").read_text())
+    print(f"spec {spec['name']!r}: {spec['env']}, {spec['steps']} steps, seeds {spec['seeds']}")
+    print(f"  grid {spec['grid']}, base {spec['base']}")
+    for line in (sweep_dir / "COMMAND.txt").read_text().splitlines():
+        print("  COMMAND.txt:", line)
+    return spec
 
 
 # %%
@@ -189,7 +240,8 @@ display(
         r"little left to discover (section 1.4 measures it). $\alpha = 1$ is the worst. Near the "
         "top the reward for holding still is about 0, so the bonus of up to 0.69 per step for "
         "randomness is no longer small next to it: the soft objective tolerates a sloppier hold "
-        "(section 1.2 shows that its policy is the most random of the five)."
+        "(section 1.2 shows that its policy is the most random of the five). Section 1.6 asks "
+        "the same question on a task where exploring is the hard part."
     )
 )
 
@@ -382,8 +434,8 @@ display(
 # generator). The reference line is the warm-up policy, uniform random actions, which collects
 # the first 1000 transitions of every run.
 #
-# (The maze of notebook 04 has no α sweep; there the question "does it explore?" is "does it
-# ever reach the goal?", which HER answers more directly.)
+# (On the maze of notebook 04 the question "does it explore?" becomes "does it ever reach the
+# goal?": section 1.6.)
 
 # %%
 # NBVAL_IGNORE_OUTPUT
@@ -641,6 +693,89 @@ display(
 )
 
 # %% [markdown]
+# ### 1.6 Where exploration decides: the sparse PointMaze
+#
+# Pendulum could not show what the entropy bonus is for: its reward scores every action, and
+# random warm-up already visits much of its state space (section 1.4). The maze of notebook 04
+# is the opposite. `PointMaze_UMaze-v3` (Gymnasium-Robotics) pays reward 1 for a step that ends
+# within 0.45 of the goal and 0 otherwise; the ball and the goal start in random cells of the
+# U-shaped maze, and an evaluation episode is a success if the ball reaches the goal within its
+# 300 steps. Without HER (notebook 04's relabelling) the agent learns about the goal only from
+# the episodes in which it happened to get there, so whether it keeps exploring decides whether
+# it learns at all.
+#
+# The sweep `pointmaze_alpha` trains SAC without HER with $\alpha = 0$ against the automatic
+# temperature: 5 seeds each, 20 000 steps (the first 1000 random), 128 × 128 networks, 20
+# deterministic evaluation episodes every 2500 steps. A run's score is its mean success rate
+# over the evaluations at steps 15 000, 17 500 and 20 000.
+
+# %%
+PM = SWEEPS / "pointmaze_alpha"
+pm_spec = print_spec(PM)
+PM_ALPHAS = pm_spec["grid"]["alpha"]  # ["auto", 0.0, 1.0]
+pm_runs = {a: select_runs(finished_runs(PM), alpha=a) for a in PM_ALPHAS}
+print("finished runs per temperature:", {a: len(names) for a, names in pm_runs.items()})
+assert (pm_spec["env"], pm_spec["steps"], len(pm_spec["seeds"])) == ("PointMaze_UMaze-v3", 20000, 5)
+assert all(len(names) == 5 for names in pm_runs.values())  # "5 seeds per setting"
+
+# %%
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.3))
+plot_bands([r for a in PM_ALPHAS for r in eval_rows(PM, pm_runs[a])], y="success_rate", ax=ax1)
+ax1.set(
+    xlabel="environment step",
+    ylabel="success rate (20 deterministic episodes)",
+    title="PointMaze_UMaze-v3, sparse reward, no HER: success",
+)
+for a in PM_ALPHAS:
+    steps, entropy = stack_runs(PM, pm_runs[a], "entropy")
+    plot_band(ax2, steps, entropy, f"alpha={a}")
+ax2.set(
+    xlabel="environment step",
+    ylabel="entropy estimate −log π on the batch (nats)",
+    title="PointMaze_UMaze-v3: the policy's entropy during training",
+)
+ax2.grid(alpha=0.3)
+ax2.legend(fontsize=8)
+plt.show()
+
+# %%
+PM_LAST = (15000, 17500, 20000)  # per seed: the mean success rate of its last three evaluations
+pm_score = {a: last_evals(PM, pm_runs[a], "success_rate", PM_LAST) for a in PM_ALPHAS}
+pm_ci = {a: bootstrap_interval(pm_score[a]) for a in PM_ALPHAS}
+pm_diff = {b: difference_interval(pm_score["auto"], pm_score[b]) for b in PM_ALPHAS[1:]}
+print("success rate at steps 15000-20000: per seed, then mean [95 % bootstrap interval]")
+for a in PM_ALPHAS:
+    print(f"  alpha = {a!s:>4}: {np.round(pm_score[a], 3).tolist()}  {with_interval(pm_ci[a])}")
+for b, d in pm_diff.items():
+    verdict = "separated" if separates(d) else "not separated"
+    print(f"  auto - ({b}): {with_interval(d)}  {verdict}")
+
+# %%
+auto_ci, zero_ci, diff = pm_ci["auto"], pm_ci[0.0], pm_diff[0.0]
+pm_entropy = {a: stack_runs(PM, pm_runs[a], "entropy")[1] for a in PM_ALPHAS}  # per episode
+final_pm_entropy = {a: np.nanmean(v[:, -10:], axis=1) for a, v in pm_entropy.items()}  # per seed
+assert final_pm_entropy[0.0].max() < final_pm_entropy["auto"].min()  # "every alpha = 0 seed ..."
+assert abs(final_pm_entropy["auto"].mean() - (-2.0)) < 0.5  # "near its target, -2"
+assert separates(diff) and diff[0] > 0 and zero_ci[0] > 0  # "separate, for auto"; "not zero"
+display(
+    Markdown(
+        "Mean success rate at steps 15 000–20 000 (95 % bootstrap interval over 5 seeds): "
+        f"automatic temperature {with_interval(auto_ci)}, α = 0 {with_interval(zero_ci)}. The "
+        f"difference (automatic minus α = 0) is {with_interval(diff)}, an interval that excludes "
+        "0: on this maze, at this budget, **five seeds separate the two, in favour of the entropy "
+        "bonus**. The entropy panel shows the mechanism. The automatic temperature holds the "
+        "policy's entropy near its target, $-\\dim\\mathcal A = -2$ nats (last 10 training "
+        f"episodes: {shown(final_pm_entropy['auto'].mean(), 2)}), so the policy that collects the "
+        "data keeps trying other directions. With α = 0 nothing holds it up: over the same "
+        f"episodes every α = 0 seed's estimate is below every automatic seed's (mean "
+        f"{shown(final_pm_entropy[0.0].mean(), 2)} nats, a nearly deterministic policy). α = 0 "
+        "still reaches the goal in some episodes: the random warm-up and the initial policy "
+        "explore before σ collapses, and what they find is learned. What it loses is the search "
+        "after that. On Pendulum (section 1.1) there was nothing left to find; here there is."
+    )
+)
+
+# %% [markdown]
 # ## 2. Target networks
 #
 # The critic is trained towards $y = r + \gamma\,[\min_i \bar Q_i(s', a') - \alpha\log\pi(a'\mid
@@ -722,6 +857,95 @@ display(
         "sooner the critic's values move from their start at 0 towards the very negative soft "
         "values of this task (section 3 measures how far the default's critic lags behind "
         "them): a fast target buys speed with instability, a slow one stability with lag."
+    )
+)
+
+# %% [markdown]
+# ### 2.1 The target network on Hopper
+#
+# `Hopper-v5` (Gymnasium, MuJoCo) has three torques and an 11-number state, and an episode ends
+# when the hopper falls (`terminated`), at the latest after 1000 steps; the reward is 1 per step
+# alive plus the forward speed, minus a small control cost. The sweep `hopper_tau` trains with
+# $\tau = 1$ (no target network), everything else as the baseline runs of `hopper_critics` (two
+# critics, $\tau = 0.005$): 5 seeds each, 20 000 steps of which the first 5000 random, 128 × 128
+# networks, 5 deterministic evaluation episodes every 2500 steps. A run's score is its mean
+# evaluation return at steps 15 000, 17 500 and 20 000. The single-critic runs of section 3.1
+# are in the same figure.
+
+# %%
+HC, HT = SWEEPS / "hopper_critics", SWEEPS / "hopper_tau"
+hc_spec, ht_spec = print_spec(HC), print_spec(HT)
+assert {k: v for k, v in hc_spec["base"].items()} == ht_spec["base"]  # the same settings otherwise
+HOPPER = {  # label -> (sweep folder, run names); twin critics with tau = 0.005 is the baseline
+    "twin, τ = 0.005": (HC, select_runs(finished_runs(HC), n_critics=2)),
+    "single, τ = 0.005": (HC, select_runs(finished_runs(HC), n_critics=1)),
+    "twin, τ = 1": (HT, select_runs(finished_runs(HT), tau=1.0)),
+}
+print("finished runs:", {k: len(names) for k, (_, names) in HOPPER.items()})
+assert all(len(names) == 5 for _, names in HOPPER.values())  # "5 seeds per setting"
+
+# %%
+HOP_LAST = (15000, 17500, 20000)  # per seed: the mean return of its last three evaluations
+hop_score = {k: last_evals(d, names, "mean_return", HOP_LAST) for k, (d, names) in HOPPER.items()}
+hop_ci = {k: bootstrap_interval(v) for k, v in hop_score.items()}
+base = hop_score["twin, τ = 0.005"]
+hop_diff = {k: difference_interval(base, v) for k, v in hop_score.items() if k != "twin, τ = 0.005"}
+fig, ax = plt.subplots(figsize=(8, 4.5))
+for k, (d, names) in HOPPER.items():
+    steps, values = stack_runs(d, names, "mean_return", file="eval.csv")
+    plot_band(ax, steps, values, k)
+ax.set(
+    xlabel="environment step",
+    ylabel="evaluation return (5 deterministic episodes)",
+    title="Hopper-v5: clipped double-Q and the target network",
+)
+ax.grid(alpha=0.3)
+ax.legend(fontsize=8)
+plt.show()
+print("return at steps 15000-20000: per seed, then mean [95 % bootstrap interval]")
+for k, v in hop_score.items():
+    print(f"  {k:<18} {np.round(v).astype(int).tolist()}  {with_interval(hop_ci[k], 3)}")
+for k, d in hop_diff.items():
+    verdict = "separated" if separates(d) else "not separated"
+    print(f"  baseline - ({k}): {with_interval(d, 3)}  {verdict}")
+
+
+# %%
+def verdict(diff, what, larger, smaller):
+    # one sentence on a difference interval: separated (which is larger) or inconclusive
+    if separates(diff):
+        first, second = (larger, smaller) if diff[0] > 0 else (smaller, larger)
+        return (
+            f"{what}: {with_interval(diff, 3)}, an interval that excludes 0, so five seeds "
+            f"separate them: {first} is higher than {second}."
+        )
+    return (
+        f"{what}: {with_interval(diff, 3)}, an interval that includes 0, so five seeds do "
+        "**not** separate them: inconclusive."
+    )
+
+
+tau_diff = hop_diff["twin, τ = 1"]
+mid = {k: last_evals(d, names, "mean_return", (10000,)) for k, (d, names) in HOPPER.items()}
+assert not separates(tau_diff)  # "inconclusive" (the sentences after it depend on it)
+assert mid["twin, τ = 1"].max() < mid["twin, τ = 0.005"].min()  # "every tau = 1 seed below"
+assert hop_score["twin, τ = 1"].mean() > 5 * mid["twin, τ = 1"].mean()  # "recovered afterwards"
+assert hop_score["twin, τ = 1"].max() > hop_score["twin, τ = 0.005"].max()  # "one seed above"
+display(
+    Markdown(
+        "Mean return at steps 15 000–20 000 (95 % bootstrap interval over 5 seeds): "
+        + ", ".join(f"{k} {with_interval(hop_ci[k], 3)}" for k in HOPPER)
+        + ". "
+        + verdict(tau_diff, "The baseline minus τ = 1", "the baseline", "τ = 1")
+        + " The score was fixed before the runs, and by it five seeds cannot tell a missing "
+        "target network from SAC's default this early: one τ = 1 seed ended above every "
+        "baseline seed. The curves show something the score averages away. Around step 10 000 "
+        "the τ = 1 runs collapsed: at that evaluation every τ = 1 seed scored below every "
+        f"baseline seed (means {shown(mid['twin, τ = 1'].mean(), 2)} against "
+        f"{shown(mid['twin, τ = 0.005'].mean(), 3)}), and they recovered afterwards. That "
+        "comparison was chosen after looking at the curves, so read it as a description of "
+        "these runs, not as a test. Section 3.1 shows what happened to their critic. What would "
+        "decide the return question: more seeds and longer runs, with the score fixed in advance."
     )
 )
 
@@ -867,7 +1091,162 @@ display(
         "Within the twin, the minimum is below critic 1 alone by construction, but only by "
         f"{biased((critic_1 - twin).mean(), 1)} on average: notebook 03's downward pull of the "
         r"minimum, $-\sigma/\sqrt\pi$ for independent errors, is small here because two critics "
-        "trained on the same batches towards the same target make strongly correlated errors."
+        "trained on the same batches towards the same target make strongly correlated errors. "
+        "Section 3.1 repeats the measurement on Hopper."
+    )
+)
+
+# %% [markdown]
+# ### 3.1 One critic or two, on Hopper
+#
+# Section 3's measurement, repeated where the critic must generalise: for the snapshots at
+# 10 000 and 20 000 steps of every Hopper run, `python -m minisac critic-bias` rolled the
+# stochastic policy out from 8 seeded start states for up to 1500 steps and compared the critic's
+# $Q(s_t, a_t)$ (the minimum over the two critics; the single critic's own value) with the
+# Monte-Carlo soft return $G_t$, at every step $t < 1000$ at which the hopper was still up. After
+# a fall nothing is added to $G_t$: the fall is a true terminal state
+# (`minisac.analysis.critic_vs_monte_carlo` marks the test points that exist). A run's bias at a
+# snapshot is the mean of $Q - G$ over its test points; positive is an overestimate. The table
+# is shipped in each run's `critic_bias.csv`; one of its rows is recomputed live below.
+
+# %%
+bias_commands = [(d / "critic_bias.COMMAND.txt").read_text().strip() for d in (HC, HT)]
+for line in bias_commands:
+    print("critic_bias.COMMAND.txt:", line)
+BIAS_STEPS = (10000, 20000)
+hop_bias = {}  # label -> (n_seeds, 2): mean of Q - G at the snapshots, the value the target uses
+for k, (d, names) in HOPPER.items():
+    tables = [read_csv(d / name / "critic_bias.csv") for name in names]
+    assert all(tuple(t["step"].astype(int)) == BIAS_STEPS for t in tables)
+    hop_bias[k] = np.stack([t["bias_min"] for t in tables])
+hop_critic_1 = np.stack(
+    [read_csv(HC / n / "critic_bias.csv")["bias_first"] for n in HOPPER["twin, τ = 0.005"][1]]
+)
+bias_ci = {
+    k: [bootstrap_interval(v[:, j]) for j in range(len(BIAS_STEPS))] for k, v in hop_bias.items()
+}
+single_minus_twin = [
+    difference_interval(hop_bias["single, τ = 0.005"][:, j], hop_bias["twin, τ = 0.005"][:, j])
+    for j in range(len(BIAS_STEPS))
+]
+print("mean of Q(s,a) - G over the test points: mean over seeds [95 % bootstrap interval]")
+print("  " + " " * 18 + "".join(f"{'step ' + str(s):>24}" for s in BIAS_STEPS))
+for k, cis in bias_ci.items():
+    print(f"  {k:<18}" + "".join(f"{with_interval(ci, 3):>24}" for ci in cis))
+print(
+    f"  {'single - twin':<18}" + "".join(f"{with_interval(ci, 3):>24}" for ci in single_minus_twin)
+)
+
+# %%
+# NBVAL_IGNORE_OUTPUT
+# One row of the shipped critic_bias.csv recomputed live from the saved snapshot. On the machine
+# and software that wrote it the row is bit-identical (critic_bias_table seeds every rollout);
+# on another CPU the rollouts' last bits differ, and a fall one step earlier or later moves G.
+# BIAS_LIVE_TOL: measured on the AMD AVX2 CPU that wrote the table, recomputing six rows (three
+# runs, both snapshots) under the five numeric profiles of tools/portability.py: the bias moved
+# by at most 6e-5 and no rollout fell at another step. 0.5 allows one of the 8 rollouts to fall
+# a step earlier or later on another CPU (about 100 test points moved by a few units each).
+BIAS_LIVE_TOL = 0.5
+command = shlex.split(bias_commands[0].split("  ", 2)[2])  # date, git, then the command
+after = command[command.index("--rollout-seeds") + 1 :]
+rollout_seeds = [
+    int(x) for x in after[: next(i for i, x in enumerate(after) if x.startswith("--"))]
+]
+start_steps = int(command[command.index("--start-steps") + 1])
+horizon = int(command[command.index("--horizon") + 1])
+checked = HOPPER["single, τ = 0.005"][1][0]
+(live,) = critic_bias_table(HC / checked, [20000], rollout_seeds, start_steps, horizon)
+shipped = read_csv(HC / checked / "critic_bias.csv")
+row = int(np.flatnonzero(shipped["step"] == 20000)[0])
+print(
+    f"{checked}, step 20000: bias live {live['bias_min']:.4f}, shipped {shipped['bias_min'][row]:.4f}"
+)
+assert abs(live["bias_min"] - shipped["bias_min"][row]) <= BIAS_LIVE_TOL
+
+# %%
+diff_10k, diff_20k = single_minus_twin
+bias_tables = {
+    k: [read_csv(d / n / "critic_bias.csv") for n in names] for k, (d, names) in HOPPER.items()
+}
+tail_bound = {k: max(t["tail_bound"].max() for t in tables) for k, tables in bias_tables.items()}
+true_10k = np.mean(  # the Monte-Carlo returns of the tau = 0.005 runs at step 10 000
+    [t["mean_mc"][0] for k in ("twin, τ = 0.005", "single, τ = 0.005") for t in bias_tables[k]]
+)
+hop_single, hop_twin = hop_bias["single, τ = 0.005"], hop_bias["twin, τ = 0.005"]
+_, twin_low, twin_high = bias_ci["twin, τ = 0.005"][1]
+assert max(tail_bound["twin, τ = 0.005"], tail_bound["single, τ = 0.005"]) < 4  # "under 4"
+assert tail_bound["twin, τ = 1"] < 25  # "under 25"
+assert np.all(
+    hop_twin <= hop_critic_1 + 1e-9
+)  # the minimum is below critic 1 alone, by construction
+assert separates(diff_10k) and separates(diff_20k) and diff_20k[1] > 0  # "separated, single higher"
+assert hop_single[:, 1].min() > 0 and twin_low < 0 < twin_high  # "every seed"; "includes 0"
+assert (
+    max(hop_single[:, 0].max(), hop_twin[:, 0].max()) < 0 and 50 < true_10k < 200
+)  # "both under", "~100"
+gap = (hop_critic_1 - hop_twin).mean()  # how far the minimum is below critic 1, on average
+assert not separates(
+    hop_diff["single, τ = 0.005"]
+)  # "not yet cost ... anything five seeds can see"
+assert gap < 0.1 * diff_20k[0] and abs(hop_critic_1[:, 1].mean()) < 0.25 * hop_single[:, 1].mean()
+display(
+    Markdown(
+        "Every test point has at least 500 further steps or ends in a fall, so the tail left out "
+        "of any $G_t$ is under 4 in the τ = 0.005 runs and under 25 in the τ = 1 runs, against "
+        "values near 100. "
+        + verdict(
+            diff_10k,
+            "Single minus twin, mean bias at step 10 000",
+            "the single critic's bias",
+            "the twin minimum's",
+        )
+        + " "
+        + verdict(diff_20k, "At step 20 000", "the single critic's bias", "the twin minimum's")
+        + " At step 20 000 the single critic **overestimates** the soft return of its own "
+        f"policy in every seed (from {shown(hop_single[:, 1].min(), 3)} to "
+        f"{shown(hop_single[:, 1].max(), 3)}), while the twin minimum is close to unbiased (interval "
+        f"{with_interval(bias_ci['twin, τ = 0.005'][1], 2)}, which includes 0). This is notebook "
+        "03's mechanism with function approximation: the actor climbs wherever the critic is too "
+        "high, the target's soft value carries those errors into the next regression, and the "
+        "minimum of two critics removes most of it. At step 10 000 both still *under*estimate: "
+        f"the critics started near 0, the true values average {shown(true_10k, 2)}, and the "
+        "regression towards bootstrapped targets closes that gap only gradually — section 3's lag, "
+        "with the sign of Hopper's positive rewards. The single critic's own optimism already "
+        "offsets part of the lag. Within the twin runs the minimum is below critic 1 alone by "
+        f"only {shown(gap, 2)} on average: what removes the bias is *training* both critics "
+        "towards the minimum's target, not taking the minimum at the end. Critic 1 of a twin run, "
+        f"on its own, is about as unbiased as the minimum (mean {shown(hop_critic_1[:, 1].mean(), 2)} "
+        f"at step 20 000, against the single critic's {shown(hop_single[:, 1].mean(), 2)}). "
+        + verdict(
+            hop_diff["single, τ = 0.005"],
+            "The return, by contrast (baseline minus single, section 2.1)",
+            "the twin critics' return",
+            "the single critic's",
+        )
+        + " In 20 000 steps the overestimation has not yet cost the single critic's policy "
+        "anything five seeds can see. What would decide it is a longer run, where the bias has "
+        "time to compound: Fujimoto et al. (2018, the TD3 paper, Figure 1) measured a single "
+        "critic's overestimation growing over 10⁶ steps on Hopper-v1, with DDPG."
+    )
+)
+
+# %%
+tau_bias = hop_bias["twin, τ = 1"]
+tau_true = np.array([t["mean_mc"][0] for t in bias_tables["twin, τ = 1"]])  # (5,) at 10k
+assert tau_bias[:, 0].min() > 20 * np.abs(tau_true).max()  # "errors of thousands ... hundreds"
+assert separates(difference_interval(tau_bias[:, 1], hop_twin[:, 1]))  # still far above at 20k
+display(
+    Markdown(
+        "And the critic without a target network ($\\tau = 1$, section 2.1) is not biased, it is "
+        "broken: at step 10 000 its Q exceeds the Monte-Carlo return by "
+        f"{with_interval(bias_ci['twin, τ = 1'][0], 3)} on average, where the soft returns "
+        f"themselves are in the hundreds (run means from {shown(tau_true.min(), 2)} to "
+        f"{shown(tau_true.max(), 2)}). The critic regresses towards targets computed from its "
+        "own latest weights, so an error is copied into the next target at once, and with two "
+        "critics the minimum cannot hold that back. By step 20 000 the gap has shrunk to "
+        f"{with_interval(bias_ci['twin, τ = 1'][1], 3)}, still far above the baseline's. That "
+        "fits the collapse of the τ = 1 returns around step 10 000: an actor that climbs a "
+        "critic this far off learns nothing about the return."
     )
 )
 
