@@ -118,3 +118,49 @@ def test_critic_bias_tables_cover_every_run_and_snapshot(sweep):
         )
         if parse_run_name(run).get("n_critics", 2) == 2:
             assert (table["bias_min"] <= table["bias_first"] + 1e-9).all()  # the min is lower
+
+
+def _last_evals(sweep, names, column, steps=(15000, 17500, 20000)):
+    at, values = stack_runs(SWEEPS / sweep, names, column, file="eval.csv")
+    return values[:, np.isin(at, steps)].mean(axis=1)
+
+
+def _bias(sweep, names, column="bias_min"):
+    return np.stack([read_csv(SWEEPS / sweep / n / "critic_bias.csv")[column] for n in names])
+
+
+def test_section_1_6_entropy_bonus_separates_on_the_sparse_maze():
+    """The automatic temperature's success rate at steps 15k-20k is higher than alpha = 0's, and
+    the interval of the difference excludes 0; alpha = 0's entropy ends below every auto seed's."""
+    from minisac.analysis import difference_interval, separates
+
+    names = finished_runs(SWEEPS / "pointmaze_alpha")
+    auto, zero = (select_runs(names, alpha=a) for a in ("auto", 0.0))
+    diff = difference_interval(
+        *(_last_evals("pointmaze_alpha", n, "success_rate") for n in (auto, zero))
+    )
+    assert separates(diff) and diff[0] > 0
+    entropy = {
+        a: np.nanmean(stack_runs(SWEEPS / "pointmaze_alpha", n, "entropy")[1][:, -10:], axis=1)
+        for a, n in (("auto", auto), (0.0, zero))
+    }
+    assert entropy[0.0].max() < entropy["auto"].min()
+
+
+def test_section_3_1_single_critic_overestimates_and_the_return_cannot_tell():
+    """On Hopper the single critic's bias is higher than the twin minimum's at both snapshots
+    (separated), positive in every seed at 20k while the twin's interval includes 0; the return
+    at 15k-20k does not separate one critic from two."""
+    from minisac.analysis import bootstrap_interval, difference_interval, separates
+
+    names = finished_runs(SWEEPS / "hopper_critics")
+    twin, single = (select_runs(names, n_critics=k) for k in (2, 1))
+    b_twin, b_single = _bias("hopper_critics", twin), _bias("hopper_critics", single)
+    for j in range(2):
+        diff = difference_interval(b_single[:, j], b_twin[:, j])
+        assert separates(diff) and diff[0] > 0
+    assert b_single[:, 1].min() > 0
+    _, low, high = bootstrap_interval(b_twin[:, 1])
+    assert low < 0 < high
+    returns = [_last_evals("hopper_critics", n, "mean_return") for n in (twin, single)]
+    assert not separates(difference_interval(*returns))
