@@ -370,13 +370,13 @@ print(
 assert edge_n < 0.05 < 0.4 < at_edge and bound_n < 0.05  # "removes the saturation"
 
 # %% [markdown]
-# Standardised, the inputs of a freshly initialised network are of order 1 and its outputs stay
-# away from the edges: the saturation above is the raw observations' doing, and normalisation
-# removes it. Whether it makes *learning* faster or better on this task is a different question,
-# and this course has not measured it: that needs several seeds of full-length runs with and
-# without normalisation (each of the shipped run's length takes hours on a laptop CPU), and the
-# normaliser's statistics saved with the agent for evaluation. Note also what would be lost: the
-# bang-bang start that makes an untrained actor score well above random torques.
+# Standardised and clipped to ±10 (as `VecNormalize` clips), the inputs no longer reach the
+# hundreds, and the same untrained network's outputs stay away from the edges: at
+# initialisation, the saturation above is the raw observations' doing, and normalisation removes
+# it. Whether it makes *learning* faster or better on this task is a different question, and
+# this course has not measured it: that needs several seeds of full-length runs with and without
+# normalisation (each of the shipped run's length takes hours on a laptop CPU), and the
+# normaliser's statistics saved with the agent for evaluation.
 
 # %% [markdown]
 # ## 2. The shipped run

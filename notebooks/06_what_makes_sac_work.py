@@ -25,7 +25,7 @@
 # about Pendulum, not about SAC.
 #
 # **Second, where each ingredient should matter, with 5 seeds per setting and a confidence
-# interval on every comparison**: entropy and exploration on the sparse-reward PointMaze of
+# interval on every comparison it draws a conclusion from**: entropy and exploration on the sparse-reward PointMaze of
 # notebook 04, without HER (section 1.6); the target network and clipped double-Q on
 # `Hopper-v5`, a MuJoCo locomotion task whose critics must generalise over an 11-dimensional
 # state (sections 2.1 and 3.1). These runs are short (20 000 steps), so they answer "does the
@@ -59,7 +59,11 @@
 # (`difference_interval`). Two settings are *separated* when the interval of their difference
 # excludes 0; otherwise the comparison is *inconclusive*, and the text says so. Five seeds give
 # wide intervals, and at $n = 5$ the percentile bootstrap tends to be too narrow rather than too
-# wide: a separation that only just excludes 0 is weak evidence.
+# wide: a separation that only just excludes 0 is weak evidence. Two more caveats. Runs with the
+# same seed share their random warm-up (their first evaluations are identical), so the settings
+# are paired; resampling them independently ignores the pairing, which widens the interval of a
+# difference when paired runs are positively correlated. And about a dozen intervals are
+# reported: at 95 % each, one of them may exclude 0 by chance.
 #
 # **Numbers in the text.** Where a paragraph quotes a number, a code cell computes it from the
 # shipped runs (or from a rollout of their saved agents) and writes the paragraph, with an
@@ -712,7 +716,7 @@ display(
 # %%
 PM = SWEEPS / "pointmaze_alpha"
 pm_spec = print_spec(PM)
-PM_ALPHAS = pm_spec["grid"]["alpha"]  # ["auto", 0.0, 1.0]
+PM_ALPHAS = pm_spec["grid"]["alpha"]  # ["auto", 0.0]
 pm_runs = {a: select_runs(finished_runs(PM), alpha=a) for a in PM_ALPHAS}
 print("finished runs per temperature:", {a: len(names) for a, names in pm_runs.items()})
 assert (pm_spec["env"], pm_spec["steps"], len(pm_spec["seeds"])) == ("PointMaze_UMaze-v3", 20000, 5)
@@ -763,15 +767,16 @@ display(
         f"automatic temperature {with_interval(auto_ci)}, α = 0 {with_interval(zero_ci)}. The "
         f"difference (automatic minus α = 0) is {with_interval(diff)}, an interval that excludes "
         "0: on this maze, at this budget, **five seeds separate the two, in favour of the entropy "
-        "bonus**. The entropy panel shows the mechanism. The automatic temperature holds the "
+        "bonus**. The entropy panel is consistent with the usual explanation, that the bonus "
+        "keeps the data-collecting policy exploring: the automatic temperature holds the "
         "policy's entropy near its target, $-\\dim\\mathcal A = -2$ nats (last 10 training "
-        f"episodes: {shown(final_pm_entropy['auto'].mean(), 2)}), so the policy that collects the "
-        "data keeps trying other directions. With α = 0 nothing holds it up: over the same "
-        f"episodes every α = 0 seed's estimate is below every automatic seed's (mean "
-        f"{shown(final_pm_entropy[0.0].mean(), 2)} nats, a nearly deterministic policy). α = 0 "
-        "still reaches the goal in some episodes: the random warm-up and the initial policy "
-        "explore before σ collapses, and what they find is learned. What it loses is the search "
-        "after that. On Pendulum (section 1.1) there was nothing left to find; here there is."
+        f"episodes: {shown(final_pm_entropy['auto'].mean(), 2)}), while with α = 0 nothing holds "
+        "it up, and over the same episodes every α = 0 seed's estimate is below every automatic "
+        f"seed's (mean {shown(final_pm_entropy[0.0].mean(), 2)} nats, a nearly deterministic "
+        "policy). This notebook does not measure how much of the maze either policy visits "
+        "(section 1.4 does that on Pendulum), and α = 0 changes more than exploration: it also "
+        "removes the entropy terms from the critic's target and the actor's loss. So the "
+        "separation is measured; the mechanism is the likely one, not a measured one."
     )
 )
 
@@ -927,25 +932,32 @@ def verdict(diff, what, larger, smaller):
 
 tau_diff = hop_diff["twin, τ = 1"]
 mid = {k: last_evals(d, names, "mean_return", (10000,)) for k, (d, names) in HOPPER.items()}
+first = {k: last_evals(d, names, "mean_return", (2500,)) for k, (d, names) in HOPPER.items()}
 assert not separates(tau_diff)  # "inconclusive" (the sentences after it depend on it)
-assert mid["twin, τ = 1"].max() < mid["twin, τ = 0.005"].min()  # "every tau = 1 seed below"
-assert hop_score["twin, τ = 1"].mean() > 5 * mid["twin, τ = 1"].mean()  # "recovered afterwards"
 assert hop_score["twin, τ = 1"].max() > hop_score["twin, τ = 0.005"].max()  # "one seed above"
+assert np.array_equal(first["twin, τ = 1"], first["twin, τ = 0.005"])  # the shared warm-up
+assert mid["twin, τ = 1"].mean() < first["twin, τ = 1"].mean()  # "no better than at 2500"
+assert mid["twin, τ = 1"].max() < mid["twin, τ = 0.005"].min()  # "every tau = 1 seed below"
+assert (mid["twin, τ = 0.005"] > first["twin, τ = 0.005"]).all()  # "every baseline seed improved"
+assert hop_score["twin, τ = 1"].mean() > 5 * mid["twin, τ = 1"].mean()  # "improved later"
 display(
     Markdown(
         "Mean return at steps 15 000–20 000 (95 % bootstrap interval over 5 seeds): "
         + ", ".join(f"{k} {with_interval(hop_ci[k], 3)}" for k in HOPPER)
         + ". "
         + verdict(tau_diff, "The baseline minus τ = 1", "the baseline", "τ = 1")
-        + " The score was fixed before the runs, and by it five seeds cannot tell a missing "
-        "target network from SAC's default this early: one τ = 1 seed ended above every "
-        "baseline seed. The curves show something the score averages away. Around step 10 000 "
-        "the τ = 1 runs collapsed: at that evaluation every τ = 1 seed scored below every "
-        f"baseline seed (means {shown(mid['twin, τ = 1'].mean(), 2)} against "
-        f"{shown(mid['twin, τ = 0.005'].mean(), 3)}), and they recovered afterwards. That "
+        + " By this score five seeds cannot tell a missing target network from SAC's default "
+        "this early: one τ = 1 seed ended above every baseline seed. The curves show what the "
+        "score averages away, the path. Every seed shares its first evaluation (step 2500, "
+        "mean " + shown(first["twin, τ = 1"].mean(), 2) + ") with its baseline run: the "
+        "warm-up is the same. By step 10 000 every baseline seed had improved on it (mean "
+        f"{shown(mid['twin, τ = 0.005'].mean(), 3)}), while the τ = 1 runs scored no better "
+        f"than at the start (mean {shown(mid['twin, τ = 1'].mean(), 2)}), every one of them "
+        "below every baseline seed; they improved later (the score above). That "
         "comparison was chosen after looking at the curves, so read it as a description of "
-        "these runs, not as a test. Section 3.1 shows what happened to their critic. What would "
-        "decide the return question: more seeds and longer runs, with the score fixed in advance."
+        "these runs, not as a test. Section 3.1 shows what their critic looked like. What would "
+        "decide the return question: more seeds and longer runs, with the score fixed in "
+        "advance."
     )
 )
 
@@ -1189,11 +1201,14 @@ assert not separates(
     hop_diff["single, τ = 0.005"]
 )  # "not yet cost ... anything five seeds can see"
 assert gap < 0.1 * diff_20k[0] and abs(hop_critic_1[:, 1].mean()) < 0.25 * hop_single[:, 1].mean()
+top = int(hop_single[:, 0].argmax())  # the single-critic run with the least negative bias at 10k
+without_top = np.delete(hop_single[:, 0], top).mean() - hop_twin[:, 0].mean()
+assert without_top < 0.7 * diff_10k[0]  # "one run carries much of it"
 display(
     Markdown(
         "Every test point has at least 500 further steps or ends in a fall, so the tail left out "
         "of any $G_t$ is under 4 in the τ = 0.005 runs and under 25 in the τ = 1 runs, against "
-        "values near 100. "
+        "values near 100 in the τ = 0.005 runs. "
         + verdict(
             diff_10k,
             "Single minus twin, mean bias at step 10 000",
@@ -1204,19 +1219,23 @@ display(
         + verdict(diff_20k, "At step 20 000", "the single critic's bias", "the twin minimum's")
         + " At step 20 000 the single critic **overestimates** the soft return of its own "
         f"policy in every seed (from {shown(hop_single[:, 1].min(), 3)} to "
-        f"{shown(hop_single[:, 1].max(), 3)}), while the twin minimum is close to unbiased (interval "
-        f"{with_interval(bias_ci['twin, τ = 0.005'][1], 2)}, which includes 0). This is notebook "
-        "03's mechanism with function approximation: the actor climbs wherever the critic is too "
+        f"{shown(hop_single[:, 1].max(), 3)}), while the twin minimum shows no bias five seeds can "
+        f"detect (interval {with_interval(bias_ci['twin, τ = 0.005'][1], 2)}, which includes 0). "
+        "This is consistent with notebook 03's mechanism, now with function approximation: the "
+        "actor climbs wherever the critic is too "
         "high, the target's soft value carries those errors into the next regression, and the "
         "minimum of two critics removes most of it. At step 10 000 both still *under*estimate: "
         f"the critics started near 0, the true values average {shown(true_10k, 2)}, and the "
         "regression towards bootstrapped targets closes that gap only gradually — section 3's lag, "
-        "with the sign of Hopper's positive rewards. The single critic's own optimism already "
-        "offsets part of the lag. Within the twin runs the minimum is below critic 1 alone by "
-        f"only {shown(gap, 2)} on average: what removes the bias is *training* both critics "
-        "towards the minimum's target, not taking the minimum at the end. Critic 1 of a twin run, "
-        f"on its own, is about as unbiased as the minimum (mean {shown(hop_critic_1[:, 1].mean(), 2)} "
-        f"at step 20 000, against the single critic's {shown(hop_single[:, 1].mean(), 2)}). "
+        "with the sign of Hopper's positive rewards. The separation at 10 000 steps is weak "
+        "evidence in the sense of the Intervals paragraph: one single-critic run carries much of "
+        f"it (without it the difference would be {shown(without_top, 2)}). Within the twin runs "
+        f"the minimum is below critic 1 alone by only {shown(gap, 2)} on average, so taking the "
+        "minimum at the end is not what makes the difference: the twin runs were *trained* "
+        "differently (their critics' target and their actor both use the minimum), and critic 1 "
+        "of a twin run, on its own, is about as unbiased as the minimum (mean "
+        f"{shown(hop_critic_1[:, 1].mean(), 2)} at step 20 000, against the single critic's "
+        f"{shown(hop_single[:, 1].mean(), 2)}). "
         + verdict(
             hop_diff["single, τ = 0.005"],
             "The return, by contrast (baseline minus single, section 2.1)",
@@ -1234,19 +1253,31 @@ display(
 tau_bias = hop_bias["twin, τ = 1"]
 tau_true = np.array([t["mean_mc"][0] for t in bias_tables["twin, τ = 1"]])  # (5,) at 10k
 assert tau_bias[:, 0].min() > 20 * np.abs(tau_true).max()  # "errors of thousands ... hundreds"
-assert separates(difference_interval(tau_bias[:, 1], hop_twin[:, 1]))  # still far above at 20k
+assert tau_bias[:, 1].min() > hop_twin[:, 1].max()  # "every tau = 1 seed above every baseline"
+tau_alpha = [
+    np.nanmax(read_csv(HT / n / "progress.csv")["alpha"]) for n in HOPPER["twin, τ = 1"][1]
+]
+base_alpha = [
+    np.nanmax(read_csv(HC / n / "progress.csv")["alpha"]) for n in HOPPER["twin, τ = 0.005"][1]
+]
+assert min(tau_alpha) > 3 * max(base_alpha) and tau_true.max() < 0  # "rose to ..., negative"
 display(
     Markdown(
-        "And the critic without a target network ($\\tau = 1$, section 2.1) is not biased, it is "
-        "broken: at step 10 000 its Q exceeds the Monte-Carlo return by "
+        "And the critic without a target network ($\\tau = 1$, section 2.1) is not a little "
+        "biased, it is far off: at step 10 000 its Q exceeds the Monte-Carlo return by "
         f"{with_interval(bias_ci['twin, τ = 1'][0], 3)} on average, where the soft returns "
         f"themselves are in the hundreds (run means from {shown(tau_true.min(), 2)} to "
-        f"{shown(tau_true.max(), 2)}). The critic regresses towards targets computed from its "
-        "own latest weights, so an error is copied into the next target at once, and with two "
-        "critics the minimum cannot hold that back. By step 20 000 the gap has shrunk to "
-        f"{with_interval(bias_ci['twin, τ = 1'][1], 3)}, still far above the baseline's. That "
-        "fits the collapse of the τ = 1 returns around step 10 000: an actor that climbs a "
-        "critic this far off learns nothing about the return."
+        f"{shown(tau_true.max(), 2)}; negative because a soft return pays −α log π per step and "
+        "in these runs the temperature rose to between "
+        f"{shown(min(tau_alpha), 2)} and {shown(max(tau_alpha), 2)}, against at most "
+        f"{shown(max(base_alpha), 2)}, its starting value, in the baseline). With τ = 1 the "
+        "critic regresses towards targets computed from its own latest weights, so an error is "
+        "copied into the next target at once; in these runs the minimum of the two critics did "
+        "not hold that back. By step 20 000 the gap has shrunk to "
+        f"{with_interval(bias_ci['twin, τ = 1'][1], 3)}, and every τ = 1 seed is still above "
+        f"every baseline seed (lowest {shown(tau_bias[:, 1].min(), 2)} against highest "
+        f"{shown(hop_twin[:, 1].max(), 2)}). The returns of section 2.1 stayed low while the "
+        "critic was this far off; whether the one caused the other, these runs cannot say."
     )
 )
 
