@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -42,8 +43,20 @@ def write_spec(path: Path, out: Path, seeds: list[int], grid: dict) -> Path:
     return path
 
 
+# Ray 2.61 starts a cluster with token authentication unless told otherwise, and `ray start
+# --head` refuses without a token; every node and client of one test cluster shares this one,
+# as `ray get-auth-token --generate` would make it (secrets.token_hex(32)).
+RAY_TOKEN = secrets.token_hex(32)
+
+
 def environment() -> dict:
-    return {**os.environ, "OMP_NUM_THREADS": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+    """The environment of the sweep commands and the Ray nodes the tests start."""
+    return {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "RAY_AUTH_TOKEN": RAY_TOKEN,
+    }
 
 
 def start_sweep(spec: Path, log: Path, *options: str) -> subprocess.Popen:
