@@ -41,6 +41,7 @@ __all__ = [
     "difference_interval",
     "eval_rows",
     "finished_runs",
+    "mean_of_evals",
     "mean_se",
     "parse_run_name",
     "policy_rollouts",
@@ -337,6 +338,20 @@ def stack_runs(
     if not all(np.array_equal(t["step"], steps) for t in tables):
         raise ValueError(f"the {file} files of {names} have different steps: cannot stack them.")
     return steps.astype(int), np.stack([t[column] for t in tables])
+
+
+def mean_of_evals(sweep_dir: str | Path, names: list[str], column: str, steps) -> np.ndarray:
+    """``(n_runs,)``: each run's mean of eval.csv's ``column`` over its evaluations at ``steps``.
+
+    The one-number-per-seed summary that :func:`bootstrap_interval` takes (say, the mean return
+    of the last three evaluations). Raises ValueError if the runs have no evaluation at one of
+    ``steps`` (or misaligned ones, as :func:`stack_runs` does).
+    """
+    at, values = stack_runs(sweep_dir, names, column, file="eval.csv")
+    missing = sorted(set(steps) - set(at.tolist()))
+    if missing:
+        raise ValueError(f"the runs {names} of {sweep_dir} have no evaluation at steps {missing}.")
+    return values[:, np.isin(at, steps)].mean(axis=1)
 
 
 def std_error(values, axis: int = 0) -> np.ndarray | float:

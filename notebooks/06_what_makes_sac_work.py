@@ -88,6 +88,7 @@ from minisac.analysis import (
     difference_interval,
     eval_rows,
     finished_runs,
+    mean_of_evals,
     mean_se,
     policy_rollouts,
     select_runs,
@@ -141,13 +142,6 @@ def with_interval(ci, digits=2):
     # "0.62 [0.41, 0.80]": a mean over seeds and its 95 % bootstrap interval (from shipped files)
     mean, low, high = ci
     return f"{shown(mean, digits)} [{shown(low, digits)}, {shown(high, digits)}]"
-
-
-def last_evals(sweep_dir, names, column, steps):
-    # per run, the mean of eval.csv's `column` over the evaluations at `steps` (n_runs,)
-    at, values = stack_runs(sweep_dir, names, column, file="eval.csv")
-    assert set(steps) <= set(at.tolist()), f"{sweep_dir.name} has no evaluation at some of {steps}"
-    return values[:, np.isin(at, steps)].mean(axis=1)
 
 
 def print_spec(sweep_dir):
@@ -214,8 +208,7 @@ LATE = (6000, 7000, 8000)  # "late return": the mean of the last three evaluatio
 
 def late_return(sweep_dir, names):
     # per run, the mean evaluation return over the steps in LATE
-    steps, values = stack_runs(sweep_dir, names, "mean_return", file="eval.csv")
-    return values[:, np.isin(steps, LATE)].mean(axis=1)
+    return mean_of_evals(sweep_dir, names, "mean_return", LATE)
 
 
 late_by_alpha = {a: late_return(*alpha_runs(a)) for a in ALPHAS}
@@ -744,7 +737,7 @@ plt.show()
 
 # %%
 PM_LAST = (15000, 17500, 20000)  # per seed: the mean success rate of its last three evaluations
-pm_score = {a: last_evals(PM, pm_runs[a], "success_rate", PM_LAST) for a in PM_ALPHAS}
+pm_score = {a: mean_of_evals(PM, pm_runs[a], "success_rate", PM_LAST) for a in PM_ALPHAS}
 pm_ci = {a: bootstrap_interval(pm_score[a]) for a in PM_ALPHAS}
 pm_diff = {b: difference_interval(pm_score["auto"], pm_score[b]) for b in PM_ALPHAS[1:]}
 print("success rate at steps 15000-20000: per seed, then mean [95 % bootstrap interval]")
@@ -891,7 +884,9 @@ assert all(len(names) == 5 for _, names in HOPPER.values())  # "5 seeds per sett
 
 # %%
 HOP_LAST = (15000, 17500, 20000)  # per seed: the mean return of its last three evaluations
-hop_score = {k: last_evals(d, names, "mean_return", HOP_LAST) for k, (d, names) in HOPPER.items()}
+hop_score = {
+    k: mean_of_evals(d, names, "mean_return", HOP_LAST) for k, (d, names) in HOPPER.items()
+}
 hop_ci = {k: bootstrap_interval(v) for k, v in hop_score.items()}
 base = hop_score["twin, τ = 0.005"]
 hop_diff = {k: difference_interval(base, v) for k, v in hop_score.items() if k != "twin, τ = 0.005"}
@@ -931,8 +926,8 @@ def verdict(diff, what, larger, smaller):
 
 
 tau_diff = hop_diff["twin, τ = 1"]
-mid = {k: last_evals(d, names, "mean_return", (10000,)) for k, (d, names) in HOPPER.items()}
-first = {k: last_evals(d, names, "mean_return", (2500,)) for k, (d, names) in HOPPER.items()}
+mid = {k: mean_of_evals(d, names, "mean_return", (10000,)) for k, (d, names) in HOPPER.items()}
+first = {k: mean_of_evals(d, names, "mean_return", (2500,)) for k, (d, names) in HOPPER.items()}
 assert not separates(tau_diff)  # "inconclusive" (the sentences after it depend on it)
 assert hop_score["twin, τ = 1"].max() > hop_score["twin, τ = 0.005"].max()  # "one seed above"
 assert np.array_equal(first["twin, τ = 1"], first["twin, τ = 0.005"])  # the shared warm-up
@@ -1126,14 +1121,13 @@ bias_commands = [(d / "critic_bias.COMMAND.txt").read_text().strip() for d in (H
 for line in bias_commands:
     print("critic_bias.COMMAND.txt:", line)
 BIAS_STEPS = (10000, 20000)
-hop_bias = {}  # label -> (n_seeds, 2): mean of Q - G at the snapshots, the value the target uses
-for k, (d, names) in HOPPER.items():
-    tables = [read_csv(d / name / "critic_bias.csv") for name in names]
-    assert all(tuple(t["step"].astype(int)) == BIAS_STEPS for t in tables)
-    hop_bias[k] = np.stack([t["bias_min"] for t in tables])
-hop_critic_1 = np.stack(
-    [read_csv(HC / n / "critic_bias.csv")["bias_first"] for n in HOPPER["twin, τ = 0.005"][1]]
-)
+bias_tables = {  # label -> one critic_bias.csv table per seed
+    k: [read_csv(d / n / "critic_bias.csv") for n in names] for k, (d, names) in HOPPER.items()
+}
+assert all(tuple(t["step"].astype(int)) == BIAS_STEPS for ts in bias_tables.values() for t in ts)
+# label -> (n_seeds, 2): mean of Q - G at the snapshots, for the value the target uses
+hop_bias = {k: np.stack([t["bias_min"] for t in ts]) for k, ts in bias_tables.items()}
+hop_critic_1 = np.stack([t["bias_first"] for t in bias_tables["twin, τ = 0.005"]])
 bias_ci = {
     k: [bootstrap_interval(v[:, j]) for j in range(len(BIAS_STEPS))] for k, v in hop_bias.items()
 }
@@ -1177,9 +1171,6 @@ assert abs(live["bias_min"] - shipped["bias_min"][row]) <= BIAS_LIVE_TOL
 
 # %%
 diff_10k, diff_20k = single_minus_twin
-bias_tables = {
-    k: [read_csv(d / n / "critic_bias.csv") for n in names] for k, (d, names) in HOPPER.items()
-}
 tail_bound = {k: max(t["tail_bound"].max() for t in tables) for k, tables in bias_tables.items()}
 true_10k = np.mean(  # the Monte-Carlo returns of the tau = 0.005 runs at step 10 000
     [t["mean_mc"][0] for k in ("twin, τ = 0.005", "single, τ = 0.005") for t in bias_tables[k]]

@@ -378,3 +378,17 @@ def test_bootstrap_intervals_agree_with_rliable():
     )
     for key, (low, high) in ours.items():
         np.testing.assert_allclose([low, high], theirs[key][:, 0], atol=0.03 * (high - low))
+
+
+def test_mean_of_evals_averages_the_given_steps_and_refuses_missing_ones(sweep_dir):
+    from minisac.analysis import mean_of_evals
+
+    names = ["alpha=auto__seed=0", "alpha=auto__seed=2"]
+    np.testing.assert_array_equal(
+        mean_of_evals(sweep_dir, names, "mean_return", (1000, 2000)), [-150.0, -152.0]
+    )
+    np.testing.assert_array_equal(
+        mean_of_evals(sweep_dir, names, "mean_return", (2000,)), [-200.0, -202.0]
+    )
+    with pytest.raises(ValueError, match=r"no evaluation at steps \[3000\]"):
+        mean_of_evals(sweep_dir, names, "mean_return", (2000, 3000))

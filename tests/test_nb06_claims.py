@@ -13,7 +13,14 @@ import tomllib
 import numpy as np
 import pytest
 
-from minisac.analysis import eval_rows, finished_runs, parse_run_name, select_runs, stack_runs
+from minisac.analysis import (
+    eval_rows,
+    finished_runs,
+    mean_of_evals,
+    parse_run_name,
+    select_runs,
+    stack_runs,
+)
 from minisac.runio import find_results_dir, read_csv
 from minisac.sweep import load_sweep
 
@@ -121,8 +128,7 @@ def test_critic_bias_tables_cover_every_run_and_snapshot(sweep):
 
 
 def _last_evals(sweep, names, column, steps=(15000, 17500, 20000)):
-    at, values = stack_runs(SWEEPS / sweep, names, column, file="eval.csv")
-    return values[:, np.isin(at, steps)].mean(axis=1)
+    return mean_of_evals(SWEEPS / sweep, names, column, steps)
 
 
 def _bias(sweep, names, column="bias_min"):
