@@ -26,12 +26,12 @@ BASE = {
 }
 
 
-def write_spec(path: Path, out: Path, seeds: list[int], grid: dict) -> Path:
-    """A TOML sweep spec of small Pendulum runs writing to ``out``."""
+def write_spec(path: Path, out: Path, seeds: list[int], grid: dict, steps: int = STEPS) -> Path:
+    """A TOML sweep spec of small Pendulum runs (``steps`` each) writing to ``out``."""
     lines = [
         'name = "stop"',
         'env = "Pendulum-v1"',
-        f"steps = {STEPS}",
+        f"steps = {steps}",
         f"seeds = {json.dumps(seeds)}",
         f"out = {json.dumps(str(out))}",
         "[base]",

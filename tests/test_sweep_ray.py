@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pytest
 from sweep_support import (
-    STEPS,
     environment,
     last_eval_step,
     press_ctrl_c,
@@ -83,8 +82,15 @@ def training_workers() -> dict[int, str]:
     return found
 
 
+# Ten episodes of 200 steps: a run resumed from its first checkpoint has nine to go, so the
+# Ctrl-C that follows its resume lands well before its last episode. (With four, on an idle
+# machine, the resumed run was in its last episode when the stop reached it, and it finished:
+# exit 0, nothing left to resume.)
+STEPS = 2000
+
+
 def just_checkpointed(storage: Path) -> set[str]:
-    """The runs whose first checkpoint (step 200 of 800) is their last in storage."""
+    """The runs whose first checkpoint (step 200) is their last in storage."""
     return {
         p.parent.name for p in storage.glob("*/checkpoint.pt") if progress_steps(p.parent) == 200
     }
@@ -92,8 +98,8 @@ def just_checkpointed(storage: Path) -> set[str]:
 
 def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
     grid = {"alpha": ["auto", 0.2]}
-    local_spec = write_spec(tmp_path / "local.toml", tmp_path / "local", [0, 1], grid)
-    ray_spec = write_spec(tmp_path / "ray.toml", tmp_path / "ray", [0, 1], grid)
+    local_spec = write_spec(tmp_path / "local.toml", tmp_path / "local", [0, 1], grid, STEPS)
+    ray_spec = write_spec(tmp_path / "ray.toml", tmp_path / "ray", [0, 1], grid, STEPS)
     log = tmp_path / "sweep.log"
     assert run_sweep_command(local_spec, log, "--workers", "2") == 0, log.read_text()
 
