@@ -22,7 +22,7 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from minisac.check import stage4
+from minisac.check import maze, stage4
 from minisac.exercises import ROOT
 from minisac.runio import read_csv
 
@@ -42,6 +42,7 @@ from minisac.runio import read_csv
 # | 9 | `evaluate`, `train` | scripted environments watch the loop: evaluation with a sampled action, updates before the warm-up ends, the action not mapped, the flags merged |
 # | 10 | `Agent` | one update by value: α = exp(log α), the critic → actor → temperature → Polyak order |
 # | 11 | `run_capstone` | the pieces again, a probe run, no minisac agent code, then the learning run |
+# | 13 | `relabel_future`, `GoalReplayBuffer`, `GoalAgent`, `run_maze` (stretch) | your sheet-04 HER again; whole episodes, only finished ones sampled, the new goal in obs **and** next_obs, the draws' order; the dict read as (observation, desired goal); then the maze's learning run |
 #
 # Why the clamp on log σ: the actor's loss holds $\alpha\log\pi(\tilde a\mid s) \approx
 # -\alpha\log\sigma$; a head that drives log σ to −50 makes that term +50α and the loss explodes,
@@ -103,3 +104,38 @@ plt.show()
 # of two), and `run_ablation` trains it and your baseline over three seeds of 6000 steps with
 # 64 × 64 networks, the settings of notebook 06's sweeps, in about four minutes on a laptop CPU.
 # Two questions about your curves, what they show and why, are graded by hand against a rubric.
+
+# %% [markdown]
+# ## 5. Stretch: the maze, with your HER
+#
+# Section 13 of the sheet takes your agent to `PointMaze_UMaze-v3`, the sparse-reward maze of
+# notebook 04, with the `relabel_future` you wrote in sheet 04. The agent stays yours; what is
+# new is a replay buffer of whole episodes that relabels every batch it samples, and an agent
+# that reads the maze's dict observation as (observation, desired goal). Your `train` and
+# `evaluate` do not change.
+#
+# Its learning check trains for 10 000 steps (about 5 minutes on a laptop CPU) with the settings
+# of the shipped run `results/pointmaze_umaze_her_s0` and passes when the last deterministic
+# evaluation, the steps out of 300 that the ball spends at its goal averaged over 20 episodes,
+# reaches the threshold below. The shipped minisac runs at 10 000 steps, with and without HER:
+
+
+# %%
+def return_at(run: str, step: int) -> float:
+    """The mean evaluation return of a shipped run at ``step``."""
+    evals = read_csv(ROOT / "results" / run / "eval.csv")
+    return float(evals["mean_return"][evals["step"] == step][0])
+
+
+with_her = [return_at(f"pointmaze_umaze_her_s{s}", maze.MAZE_STEPS) for s in (0, 1, 2)]
+without = [return_at(f"pointmaze_umaze_sac_s{s}", maze.MAZE_STEPS) for s in (0, 1, 2)]
+print(f"pass threshold after {maze.MAZE_STEPS} steps: {maze.MAZE_THRESHOLD:.0f} steps at the goal")
+print("minisac with HER,    seeds 0-2:", ", ".join(f"{x:.0f}" for x in with_her))
+print("minisac without HER, seeds 0-2:", ", ".join(f"{x:.0f}" for x in without))
+assert min(with_her) > maze.MAZE_THRESHOLD  # every shipped HER run is above the threshold
+assert min(with_her) > 2 * max(without)  # ... and far above every run without relabelling
+
+# %% [markdown]
+# Every shipped run with HER is above the threshold at 10 000 steps, each by more than twice
+# the best run without relabelling: in this maze, at this budget, relabelling is what learns.
+# Your own agent's seeds are in `tests/test_maze.py` (`MEASURED`).

@@ -22,7 +22,9 @@
 # use earlier ones. The learning check (section 11) re-checks every piece your agent uses, then
 # trains it for 6000 steps (about 2 minutes on a laptop CPU). Section 12 switches one ingredient
 # of your agent off, runs it against your baseline over three seeds (a few minutes) and asks two
-# questions about what you see, graded by hand.
+# questions about what you see, graded by hand. Section 13, a stretch, takes your agent into the
+# sparse-reward maze of notebook 04 with the HER you wrote in sheet 04 (its learning check
+# trains for about 5 minutes).
 #
 # Everything is float32 in training; the checks use float64 and compare at 1e-6, which any
 # correct float32-style formula meets in float64. Inputs are never modified in place unless the
@@ -36,6 +38,8 @@ import torch
 from torch import nn
 
 import minisac.check.ablation as ablation_check
+import minisac.check.maze as maze_check
+import minisac.check.stage3 as her_check
 import minisac.check.stage4 as check
 from minisac.distributions import TanhNormal
 
@@ -565,7 +569,8 @@ check.check_run_capstone(run_capstone)
 # buffer that keeps time limits apart from terminal states, deterministic evaluation and the
 # training loop. `minisac.sac` and `minisac.train` are the same algorithm with checkpoints,
 # resumption, HER and batched critics around it. Next, in section 12: switch one ingredient off
-# (α = 0, τ = 1, one critic) in your own agent and compare it with your baseline.
+# (α = 0, τ = 1, one critic) in your own agent and compare it with your baseline; then, in the
+# stretch of section 13, send your agent into the maze with your own HER.
 
 # %% [markdown]
 # ## 12. Switch one ingredient off
@@ -816,3 +821,268 @@ for label, runs in curves.items():
 
 # %% [markdown] minisac={"answer": "ex-ablation-mechanism"}
 # *Your answer here.*
+
+# %% [markdown]
+# ## 13. Stretch: your SAC in the maze, with your HER
+#
+# Notebook 04 trained minisac's agent on `PointMaze_UMaze-v3` with hindsight relabelling. Now
+# your own agent does it, with the `relabel_future` you wrote in exercise sheet 04. This part is
+# a stretch: it needs everything above, and its learning check trains for about 5 minutes.
+#
+# The maze returns a dict observation: `observation` (4: the ball's x, y and velocity),
+# `achieved_goal` (2: where the ball is) and `desired_goal` (2: where it should be). The reward is
+# 1 within 0.45 of the goal and 0 elsewhere, and an episode is 300 steps, always **truncated**,
+# never terminated (the task goes on after the goal is reached, and each step there earns 1). A
+# random policy almost never earns anything, which is why relabelling matters: a transition that
+# missed its goal is still a lesson about the goals the ball did reach later in its episode.
+#
+# Your agent sees the observation and the desired goal side by side, `(observation,
+# desired_goal)`, a vector of 6; the critic sees that and the action. Nothing in your `train`
+# or `evaluate` changes: the buffer takes the dict observations as the environment returns them,
+# and the agent turns a dict into its input vector itself.
+#
+# First paste your `relabel_future` from exercise sheet 04 into the next cell (it is checked
+# again here).
+
+
+# %% minisac={"exercise": "relabel_future", "points": 1}
+def relabel_future(batch, achieved_goals, lengths, u_relabel, u_future, k, compute_reward):
+    """HER 'future': new goal ag[e, t'+1] with t' in t … L_e − 1, w.p. k/(k+1); new reward.
+
+    Your function from exercise sheet 04, section 2: returns new arrays (desired_goal (B, g),
+    reward (B,)); batch and the other inputs are not modified.
+    """
+    ### BEGIN SOLUTION
+    episode, t = batch["episode"], batch["t"]  # (B,), (B,)
+    relabel = u_relabel < k / (k + 1)  # (B,)  bool
+    steps_left = lengths[episode] - t  # (B,)  choices for t': t … L_e − 1
+    t_future = t + np.floor(u_future * steps_left).astype(np.int64)  # (B,)
+    new_goal = achieved_goals[episode, t_future + 1]  # (B, g)  achieved goal of s_{t'+1}
+    desired_goal = np.where(relabel[:, None], new_goal, batch["desired_goal"])  # (B, g)
+    next_achieved = achieved_goals[episode, t + 1]  # (B, g)  what s_{t+1} achieved
+    new_reward = compute_reward(next_achieved, desired_goal, {})  # (B,)
+    reward = np.where(relabel, new_reward, batch["reward"])  # (B,)
+    return desired_goal, reward
+    ### END SOLUTION
+
+
+# %% minisac={"check": "relabel_future"}
+her_check.check_relabel_future(relabel_future)
+
+
+# %% [markdown]
+# ### A replay buffer of whole episodes
+#
+# Relabelling needs to know, for each stored transition, its episode and its place in it, and
+# the achieved goals of the rest of that episode. So this buffer keeps whole episodes, one row
+# per episode, preallocated for `episodes` episodes of at most `max_steps` transitions:
+#
+# * `observation` `(episodes, max_steps + 1, obs_dim)`: $s_0 \dots s_L$ of each episode (the
+#   next observation of transition $t$ is row $t + 1$, so the final observation of a truncated
+#   episode is kept without any special case);
+# * `achieved_goals` `(episodes, max_steps + 1, goal_dim)`, float64 filled with NaN:
+#   $\text{ag}_0 \dots \text{ag}_L$, in the layout your `relabel_future` takes;
+# * `desired_goal` `(episodes, max_steps, goal_dim)`, `action`, `reward`, `terminated`,
+#   `truncated`: one per transition; `lengths` `(episodes,)`: $L_e$ of each finished episode.
+#
+# `add(obs, action, reward, next_obs, terminated, truncated)` takes the dicts the environment
+# returned, in time order; it writes $s_0$ and $\text{ag}_0$ from `obs` when an episode starts,
+# and after `terminated or truncated` the next transition starts a new episode. A buffer that is
+# out of rows, or an episode longer than `max_steps`, raises a `ValueError` that says so.
+# `len(buffer)` counts every transition added, the running episode's included (your `train`
+# compares it with `learning_starts`).
+#
+# `sample(batch_size, rng)` draws only from **finished** episodes (the future of a running
+# episode is not known yet), in this order, so that the check can compare exactly:
+#
+# 1. `flat = rng.integers(0, n, size=batch_size)`, where $n$ is the number of transitions in
+#    finished episodes, numbered episode by episode; `flat` becomes `episode` and `t`;
+# 2. `u_relabel = rng.random(batch_size)`, then `u_future = rng.random(batch_size)`, and your
+#    `relabel_future` with the buffer's `k` and `compute_reward` gives the goal and the reward;
+# 3. `obs` = $(s_t, g')$ and `next_obs` = $(s_{t+1}, g')$: **both** with the new goal $g'$ (the
+#    critic's target is about reaching the same goal from the next state).
+#
+# It returns the float32 tensors of section 4's keys. With no finished episode yet it raises a
+# `ValueError`.
+
+
+# %% minisac={"exercise": "goal_replay_buffer", "points": 3}
+class GoalReplayBuffer:
+    """Whole episodes of dict observations; samples relabelled by your relabel_future."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        goal_dim: int,
+        act_dim: int,
+        episodes: int,
+        max_steps: int,
+        compute_reward,
+        k: int = 4,
+    ) -> None:
+        self.compute_reward, self.k = compute_reward, k
+        ### BEGIN SOLUTION
+        shape = (episodes, max_steps)
+        self.observation = np.zeros((episodes, max_steps + 1, obs_dim), np.float32)
+        self.achieved_goals = np.full((episodes, max_steps + 1, goal_dim), np.nan)
+        self.desired_goal = np.zeros((*shape, goal_dim), np.float32)
+        self.action = np.zeros((*shape, act_dim), np.float32)
+        self.reward = np.zeros(shape, np.float32)
+        self.terminated = np.zeros(shape, np.float32)
+        self.truncated = np.zeros(shape, np.float32)
+        self.lengths = np.zeros(episodes, np.int64)
+        self.episode, self.t, self.size = 0, 0, 0  # the running episode, its next step, all added
+        ### END SOLUTION
+
+    def add(self, obs, action, reward, next_obs, terminated: bool, truncated: bool) -> None:
+        """Store one transition of the running episode; a new episode starts after its end."""
+        ### BEGIN SOLUTION
+        e, t = self.episode, self.t
+        if e == len(self.lengths):
+            raise ValueError(f"the buffer is full: it holds {e} episodes; make it larger.")
+        if t == self.action.shape[1]:
+            raise ValueError(f"an episode is longer than max_steps = {t}: make max_steps larger.")
+        if t == 0:
+            self.observation[e, 0] = obs["observation"]
+            self.achieved_goals[e, 0] = obs["achieved_goal"]
+        self.observation[e, t + 1] = next_obs["observation"]
+        self.achieved_goals[e, t + 1] = next_obs["achieved_goal"]
+        self.desired_goal[e, t] = obs["desired_goal"]
+        self.action[e, t], self.reward[e, t] = action, reward
+        self.terminated[e, t], self.truncated[e, t] = terminated, truncated
+        self.t, self.size = t + 1, self.size + 1
+        if terminated or truncated:
+            self.lengths[e] = self.t
+            self.episode, self.t = e + 1, 0
+        ### END SOLUTION
+
+    def __len__(self) -> int:
+        ### BEGIN SOLUTION
+        return self.size
+        ### END SOLUTION
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """Transitions of finished episodes, relabelled, as float32 tensors (section 4's keys)."""
+        ### BEGIN SOLUTION
+        lengths = self.lengths[: self.episode]  # (E,)  finished episodes only
+        if lengths.sum() == 0:
+            raise ValueError("no finished episode to sample from yet: add a whole episode first.")
+        starts = np.cumsum(lengths) - lengths  # (E,)  first flat index of each episode
+        flat = rng.integers(0, lengths.sum(), size=batch_size)  # (B,)
+        episode = np.searchsorted(starts, flat, side="right") - 1  # (B,)
+        t = flat - starts[episode]  # (B,)
+        stored = {"episode": episode, "t": t, "desired_goal": self.desired_goal[episode, t]}
+        stored["reward"] = self.reward[episode, t]
+        u_relabel, u_future = rng.random(batch_size), rng.random(batch_size)
+        layout = (self.achieved_goals, self.lengths, u_relabel, u_future, self.k)
+        goal, reward = relabel_future(stored, *layout, self.compute_reward)  # (B, g), (B,)
+        arrays = {
+            "obs": np.concatenate([self.observation[episode, t], goal], axis=-1),  # (B, D + g)
+            "action": self.action[episode, t],
+            "reward": reward,
+            "next_obs": np.concatenate([self.observation[episode, t + 1], goal], axis=-1),
+            "terminated": self.terminated[episode, t],
+            "truncated": self.truncated[episode, t],
+        }
+        return {key: torch.as_tensor(np.asarray(a, np.float32)) for key, a in arrays.items()}
+        ### END SOLUTION
+
+
+# %% minisac={"check": "goal_replay_buffer"}
+maze_check.check_goal_replay_buffer(GoalReplayBuffer)
+
+
+# %% [markdown]
+# ### An agent that reads a dict
+#
+# `goal_input(obs)` is the agent's input vector, float32 `(obs_dim + goal_dim,)`: the dict's
+# `observation` then its `desired_goal` (the order the buffer's `sample` uses). `GoalAgent` is
+# your `Agent` whose `act` takes the dict: it acts on `goal_input(obs)`. Its `update` is your
+# `Agent`'s, unchanged: the buffer's batches are already vectors.
+
+
+# %% minisac={"exercise": "goal_agent", "points": 1}
+def goal_input(obs: dict) -> np.ndarray:
+    """(observation, desired_goal) as one float32 vector (obs_dim + goal_dim,)."""
+    ### BEGIN SOLUTION
+    return np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32)
+    ### END SOLUTION
+
+
+class GoalAgent(Agent):
+    """Your Agent, acting on a goal environment's dict observation."""
+
+    def act(self, obs: dict, deterministic: bool = False) -> np.ndarray:
+        """Action (d,) in [−1, 1] for the dict observation: Agent.act on goal_input(obs)."""
+        ### BEGIN SOLUTION
+        return super().act(goal_input(obs), deterministic)
+        ### END SOLUTION
+
+
+# %% minisac={"check": "goal_agent"}
+maze_check.check_goal_agent(GoalAgent)
+
+
+# %% [markdown]
+# ### Your SAC learns the maze
+#
+# `run_maze(make_env, steps, seed, on_eval)` is `run_capstone` for the maze: two environments
+# from `make_env()`, torch seeded with `seed`, your `GoalAgent` for inputs of
+# `obs_dim + goal_dim` (read the sizes from `env.observation_space["observation"]` and
+# `["desired_goal"]`), a `GoalReplayBuffer` with room for every episode of the run
+# (`steps // max_steps + 1` of them, where `max_steps` is the environment's
+# `env.spec.max_episode_steps`), the environment's own reward function
+# `env.unwrapped.compute_reward` and `HER_K` = 4, and your
+# `train` with `LEARNING_STARTS`, batch size 256, an evaluation of `MAZE_EVAL_EPISODES` = 20
+# episodes every `MAZE_EVAL_EVERY` = 2500 steps. These are the settings of the shipped minisac
+# run `results/pointmaze_umaze_her_s0` (`python -m minisac train --env PointMaze_UMaze-v3 --her`,
+# 256 × 256 networks). Return `(agent, evaluations)`.
+#
+# The check trains your agent for 10 000 steps (about 5 minutes on a laptop CPU) and draws its
+# evaluations live beside the shipped run. An evaluation's return is the number of steps, out of
+# 300, that the ball spent at its goal, averaged over 20 episodes.
+
+
+# %% minisac={"exercise": "run_maze", "points": 3, "seeds": 1, "timeout": 900}
+HER_K = 4
+MAZE_EVAL_EVERY, MAZE_EVAL_EPISODES = 2500, 20
+
+
+def run_maze(make_env, steps: int, seed: int = 0, on_eval=None):
+    """Your GoalAgent with your HER, trained ``steps`` steps; returns (agent, evaluations)."""
+    ### BEGIN SOLUTION
+    env, eval_env = make_env(), make_env()
+    torch.manual_seed(seed)
+    obs_dim = env.observation_space["observation"].shape[0]
+    goal_dim = env.observation_space["desired_goal"].shape[0]
+    act_dim = env.action_space.shape[0]
+    agent = GoalAgent(obs_dim + goal_dim, act_dim)
+    max_steps = env.spec.max_episode_steps
+    buffer = GoalReplayBuffer(
+        obs_dim,
+        goal_dim,
+        act_dim,
+        episodes=steps // max_steps + 1,
+        max_steps=max_steps,
+        compute_reward=env.unwrapped.compute_reward,
+        k=HER_K,
+    )
+    evaluations = train(
+        env,
+        eval_env,
+        agent,
+        buffer,
+        steps=steps,
+        learning_starts=LEARNING_STARTS,
+        batch_size=256,
+        eval_every=MAZE_EVAL_EVERY,
+        eval_episodes=MAZE_EVAL_EPISODES,
+        seed=seed,
+        on_eval=on_eval,
+    )
+    return agent, evaluations
+    ### END SOLUTION
+
+
+# %% minisac={"check": "run_maze"}
+maze_check.check_run_maze(run_maze)

@@ -134,8 +134,15 @@ SANDBOX_HELPERS = (
     "_ProbeEnv",
     "_ProbeFactory",
     "_Pendulum",
+    "_Maze",
     "_RecordedEnv",
+    "_vector",
 )
+
+# Imported by the grader's sandbox before any student code runs (see minisac.grade.runner):
+# _Maze makes the maze inside the student's run_maze, and the first import of MuJoCo loads its
+# plugins with ctypes, which the sandbox refuses while student code is running.
+SANDBOX_PREIMPORTS = ("gymnasium_robotics",)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # the sheet's bounds on log σ
 CAPSTONE_STEPS = 6000  # environment steps of the learning check
@@ -1542,6 +1549,28 @@ class _Pendulum:
         return _RecordedEnv(gym.make("Pendulum-v1"), self, self.made - 1)
 
 
+class _Maze(_Pendulum):
+    """``make_env`` for the maze's learning check (section 13): a fresh PointMaze_UMaze-v3,
+    recorded like :class:`_Pendulum`, except its dict observations and the actions (the
+    returns are what the check needs)."""
+
+    RECORDED_STEPS = 0
+
+    def __call__(self):
+        import gymnasium as gym
+
+        from minisac.envs import register_robotics
+
+        register_robotics()
+        self.made += 1
+        return _RecordedEnv(gym.make("PointMaze_UMaze-v3"), self, self.made - 1)
+
+
+def _vector(obs: Any) -> np.ndarray | None:
+    """A flat float64 copy of an array observation; None for a dict (a goal environment's)."""
+    return None if isinstance(obs, dict) else np.asarray(obs, dtype=np.float64).reshape(-1)
+
+
 class _RecordedEnv:
     """A gymnasium environment whose resets and steps are written into its ``_Pendulum``."""
 
@@ -1565,7 +1594,7 @@ class _RecordedEnv:
             }
         record = self.factory.last_seeded
         self.recording = bool(record) and record["env"] == self.index and seed is not None
-        self.obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+        self.obs = _vector(obs)
         return obs, info
 
     def step(self, action):
@@ -1574,13 +1603,13 @@ class _RecordedEnv:
         self.episode_return += float(reward)
         record = self.factory.last_seeded
         mine = bool(record) and record["env"] == self.index
-        if self.recording and len(record["obs"]) < _Pendulum.RECORDED_STEPS:
+        if self.recording and len(record["obs"]) < self.factory.RECORDED_STEPS:
             record["obs"].append(self.obs.tolist())
             record["actions"].append(np.asarray(action, dtype=np.float64).reshape(-1).tolist())
         if mine and (terminated or truncated):
             record["returns"].append(self.episode_return)
             self.recording = False
-        self.obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+        self.obs = _vector(obs)
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
@@ -1670,19 +1699,26 @@ def _check_trained_agent(exercise: str, agent: Any, seed: int) -> None:
 class _LivePlot:
     """The student's evaluations drawn beside the shipped curve, redrawn after each one."""
 
-    def __init__(self) -> None:
+    def __init__(
+        self,
+        reference=SHIPPED_CURVE,
+        threshold: float = CAPSTONE_THRESHOLD,
+        steps: int = CAPSTONE_STEPS,
+        ylim: tuple[float, float] = (-1800, 0),
+        legend: str = "lower right",
+    ) -> None:
         import matplotlib.pyplot as plt
         from IPython.display import display
 
         self.points: list[tuple[int, float]] = []
         self.fig, ax = plt.subplots(figsize=(6, 3.5))
-        steps, returns = zip(*SHIPPED_CURVE, strict=True)
-        ax.plot(steps, returns, "o-", color="0.6", label="minisac, same settings (seed 0)")
+        ref_steps, returns = zip(*reference, strict=True)
+        ax.plot(ref_steps, returns, "o-", color="0.6", label="minisac, same settings (seed 0)")
         (self.line,) = ax.plot([], [], "o-", color="C0", label="your agent")
-        ax.axhline(CAPSTONE_THRESHOLD, color="C3", ls=":", label="pass threshold")
-        ax.set(xlabel="environment steps", ylabel="mean evaluation return", ylim=(-1800, 0))
-        ax.set_xlim(0, CAPSTONE_STEPS + 500)
-        ax.legend(loc="lower right")
+        ax.axhline(threshold, color="C3", ls=":", label="pass threshold")
+        ax.set(xlabel="environment steps", ylabel="mean evaluation return", ylim=ylim)
+        ax.set_xlim(0, steps + steps // 12)
+        ax.legend(loc=legend)
         plt.close(self.fig)
         self.handle = display(self.fig, display_id=True)
 
@@ -1692,8 +1728,9 @@ class _LivePlot:
         self.handle.update(self.fig)
 
 
-def _live_plot() -> Callable | None:
-    """A live plot in a Jupyter kernel, else None (the grader and plain Python)."""
+def _live_plot(**options: Any) -> Callable | None:
+    """A live plot (``_LivePlot(**options)``) in a Jupyter kernel, else None (the grader and
+    plain Python)."""
     try:
         from IPython import get_ipython
     except ImportError:
@@ -1701,7 +1738,7 @@ def _live_plot() -> Callable | None:
     shell = get_ipython()
     if shell is None or "IPKernelApp" not in getattr(shell, "config", {}):
         return None
-    return _LivePlot()
+    return _LivePlot(**options)
 
 
 def _curve(evaluations) -> str:
@@ -1724,7 +1761,7 @@ def _check_last_evaluation(exercise: str, agent: Any, made: _Pendulum, last: flo
     if not record or record["after_steps"] < _LEARNING_STARTS or not record["returns"]:
         raise CheckFailed(
             f"{exercise}: no evaluation was played after the warm-up on an environment from "
-            "make_env, starting with env.reset(seed=seed).\nLikely mistake: run_capstone must "
+            f"make_env, starting with env.reset(seed=seed).\nLikely mistake: {exercise} must "
             "evaluate with your evaluate on its own eval_env = make_env(), through your train."
         )
     measured = float(np.mean(record["returns"]))
@@ -1735,6 +1772,8 @@ def _check_last_evaluation(exercise: str, agent: Any, made: _Pendulum, last: flo
             f"env.reset(seed=...) returned {measured:.2f} on average.\nLikely mistake: the "
             "evaluations must be the mean returns your evaluate measured, at the steps it ran."
         )
+    if not record["obs"]:
+        return  # a goal environment: its returns are checked, its actions are not recorded
     obs = np.asarray(record["obs"][:_DETERMINISM_STEPS], dtype=np.float32)
     played = np.asarray(record["actions"][: len(obs)], dtype=np.float64)
     low, high = np.asarray(record["low"]), np.asarray(record["high"])

@@ -255,13 +255,16 @@ class Zygote:
         return prefix + python
 
     def start(self) -> None:
+        from minisac.grade.sandbox import NO_RENDERING
+
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        env = {k: os.environ[k] for k in ("PATH", "LANG", "LC_ALL", "MUJOCO_GL") if k in os.environ}
+        env = {k: os.environ[k] for k in ("PATH", "LANG", "LC_ALL") if k in os.environ}
         home = "/tmp" if self.isolated else self.base  # inside bubblewrap: its private /tmp
         env.update(
             HOME=home,
             TMPDIR=home,
             MPLBACKEND="Agg",
+            MUJOCO_GL=NO_RENDERING,
             OMP_NUM_THREADS="1",
             MKL_NUM_THREADS="1",
             OPENBLAS_NUM_THREADS="1",

@@ -143,7 +143,21 @@ def _third_party_imports(path: Path) -> set[str]:
             found |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
             found.add(node.module)
+        found |= _declared_preimports(node)
     return {m for m in found if m.split(".")[0] not in ("minisac", "__future__")}
+
+
+def _declared_preimports(node: ast.stmt) -> set[str]:
+    """The names of a module-level ``SANDBOX_PREIMPORTS = (...)``: libraries a check's helpers
+    import lazily that must be imported before student code runs (where ctypes is refused)."""
+    if not isinstance(node, ast.Assign) or not any(
+        isinstance(t, ast.Name) and t.id == "SANDBOX_PREIMPORTS" for t in node.targets
+    ):
+        return set()
+    try:
+        return {str(name) for name in ast.literal_eval(node.value)}
+    except ValueError:
+        return set()
 
 
 def _minisac_sources(modules: set[str], *, grader: bool = True) -> list[Path]:

@@ -76,6 +76,10 @@ _SYSTEM_READ_ROOTS = (
     "/dev",
 )
 _MAX_ITEMS = 100_000
+# Graded code never renders, and `import mujoco` with MUJOCO_GL=egl loads EGL, which fails in
+# the sandbox (AttributeError: 'NoneType' object has no attribute 'eglQueryString', from
+# gymnasium_robotics' import of the MuJoCo envs): mujoco is imported with its GL context off.
+NO_RENDERING = "disable"
 
 _RUNTIME: _Runtime | None = None
 
@@ -302,7 +306,7 @@ def _child(fds: list[int], command: dict, roots: list[str]) -> int:
 
     job_dir = os.path.realpath(command["dir"])
     os.chdir(job_dir)
-    keep = {k: os.environ[k] for k in ("PATH", "LANG", "LC_ALL", "MUJOCO_GL") if k in os.environ}
+    keep = {k: os.environ[k] for k in ("PATH", "LANG", "LC_ALL") if k in os.environ}
     os.environ.clear()
     os.environ.update(keep)
     os.environ.update(
@@ -310,6 +314,7 @@ def _child(fds: list[int], command: dict, roots: list[str]) -> int:
         TMPDIR=job_dir,
         MPLCONFIGDIR=os.path.join(job_dir, ".matplotlib"),
         MPLBACKEND="Agg",
+        MUJOCO_GL=NO_RENDERING,
         OMP_NUM_THREADS="1",
         MKL_NUM_THREADS="1",
         OPENBLAS_NUM_THREADS="1",
