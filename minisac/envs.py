@@ -33,9 +33,12 @@ def register_robotics() -> None:
     global _registered
     if _registered:
         return
+    import contextlib
+    import io
     import warnings
 
-    with warnings.catch_warnings():
+    # Its import prints a notice about the Adroit hand's rewards (unrelated to the course).
+    with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
         warnings.simplefilter("ignore")
         import gymnasium_robotics
 

@@ -882,8 +882,8 @@ her_check.check_relabel_future(relabel_future)
 #   episode is kept without any special case);
 # * `achieved_goals` `(episodes, max_steps + 1, goal_dim)`, float64 filled with NaN:
 #   $\text{ag}_0 \dots \text{ag}_L$, in the layout your `relabel_future` takes;
-# * `desired_goal` `(episodes, max_steps, goal_dim)`, `action`, `reward`, `terminated`,
-#   `truncated`: one per transition; `lengths` `(episodes,)`: $L_e$ of each finished episode.
+# * `desired_goal` `(episodes, max_steps, goal_dim)` (from `obs`), `action`, `reward`,
+#   `terminated`, `truncated`: one per transition; `lengths` `(episodes,)`: $L_e$ of each finished episode.
 #
 # `add(obs, action, reward, next_obs, terminated, truncated)` takes the dicts the environment
 # returned, in time order; it writes $s_0$ and $\text{ag}_0$ from `obs` when an episode starts,

@@ -530,3 +530,13 @@ def test_bad_limits_in_the_metadata_are_refused(tmp_path, bad):
     key = next(iter(bad))
     with pytest.raises(ReleaseError, match=f"minisac.{key} must be a positive number"):
         Grader(GradeConfig(exercises=release))
+
+
+def test_the_zygote_imports_what_a_checks_helpers_import_lazily():
+    """stage4's maze factory imports Gymnasium-Robotics inside the student's run_maze, where
+    the sandbox refuses ctypes (MuJoCo's plugins): its SANDBOX_PREIMPORTS puts it among the
+    modules the zygote imports before any student code runs."""
+    from minisac.check import stage4
+    from minisac.grade.runner import _third_party_imports
+
+    assert "gymnasium_robotics" in _third_party_imports(Path(stage4.__file__))

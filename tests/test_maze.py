@@ -21,9 +21,10 @@ from minisac.check import CheckFailed, maze, stage4
 # with `python tools/maze_seeds.py --seeds ...`, and the same agent with --her-k 0 (no
 # relabelling), which stays below the threshold.
 MEASURED = {
-    0: 188.35, 1: 230.05, 2: 221.4, 3: 171.2, 4: 221.7, 5: 155.3, 6: 235.35,
+    0: 188.35, 1: 230.05, 2: 221.4, 3: 171.2, 4: 221.7,
+    5: 155.3, 6: 235.35, 7: 197.3, 8: 167.25, 9: 185.2,
 }  # fmt: skip
-MEASURED_WITHOUT_HER = {0: 18.65}
+MEASURED_WITHOUT_HER = {0: 18.65, 1: 23.5}
 
 
 @pytest.fixture(autouse=True)
@@ -32,7 +33,7 @@ def one_thread():
 
 
 def test_measured_seeds_pass_with_margin():
-    assert len(MEASURED) >= 5
+    assert len(MEASURED) >= 10
     assert min(MEASURED.values()) >= maze.MAZE_THRESHOLD + 50
     assert max(MEASURED_WITHOUT_HER.values()) < maze.MAZE_THRESHOLD
 
@@ -91,9 +92,25 @@ BUFFER_MUTATIONS = [
             "u_relabel, u_future = rng.random(batch_size), rng.random(batch_size)",
             "u_future, u_relabel = rng.random(batch_size), rng.random(batch_size)",
         ),
-        r"u_relabel = rng.random\(B\), then u_future",
+        "u_future was drawn before u_relabel",
     ),
     (("return self.size", "return int(self.lengths.sum())"), "len\\(buffer\\) is 8, expected 10"),
+    (
+        (
+            'self.achieved_goals[e, t + 1] = next_obs["achieved_goal"]',
+            'self.achieved_goals[e, t + 1] = obs["achieved_goal"]',
+        ),
+        "achieved_goals is one row late",
+    ),
+    (
+        (
+            'self.achieved_goals[e, t + 1] = next_obs["achieved_goal"]',
+            'self.achieved_goals[e, t] = next_obs["achieved_goal"]',
+        ),
+        "achieved_goals is one row early",
+    ),
+    (('"reward": reward,', '"reward": stored["reward"],'), "the reward is the stored one"),
+    (("np.asarray(a, np.float32)", "np.asarray(a)"), "return float32 tensors"),
     (
         ('raise ValueError(f"the buffer is full', 'print(f"the buffer is full'),
         "a second episode in a buffer of 1 episode raised IndexError",
@@ -103,7 +120,7 @@ BUFFER_MUTATIONS = [
             "self.terminated[e, t], self.truncated[e, t] = terminated, truncated",
             "self.terminated[e, t], self.truncated[e, t] = terminated or truncated, truncated",
         ),
-        r"batch\['terminated'\]",
+        "terminated was stored as terminated or truncated",
     ),
 ]
 
@@ -117,6 +134,10 @@ BUFFER_MUTATIONS = [
         "old goal in next_obs",
         "uniforms swapped",
         "len of finished only",
+        "achieved goal of obs",
+        "achieved goal one row early",
+        "stored reward",
+        "float64",
         "full buffer not refused",
         "flags merged",
     ],

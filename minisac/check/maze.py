@@ -42,7 +42,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from minisac.check import CheckFailed, NotImplementedYet, call_student, compare, passed, stage4
+from minisac.check import (
+    CheckFailed,
+    NotImplementedYet,
+    call_student,
+    compare,
+    passed,
+    stage4,
+    to_numpy,
+)
 from minisac.check import stage3 as her_checks
 from minisac.check.curves import record_curve
 from minisac.her import relabel_future
@@ -72,7 +80,9 @@ SANDBOX_HELPERS = ("_negative_distance",)
 
 MAZE_STEPS = 10_000  # environment steps of the learning check
 # The last deterministic evaluation (20 episodes; a return counts the steps, out of 300, spent
-# within 0.45 of the goal) must reach this. Set from the solution's seeds (tests/test_maze.py).
+# within 0.45 of the goal) must reach this. The solution's seeds 0-9 scored 155 to 235 at 10 000
+# steps, the same agent without relabelling (HER_K = 0) 19 and 24, minisac's own runs 193 to
+# 208 with HER and 4 to 84 without (tests/test_maze.py, results/pointmaze_umaze_*).
 MAZE_THRESHOLD = 100.0
 # results/pointmaze_umaze_her_s0/eval.csv (mean return of 20 deterministic episodes), same settings.
 SHIPPED_MAZE_CURVE = ((2500, 1.65), (5000, 19.5), (7500, 144.7), (10000, 203.4))
@@ -138,6 +148,18 @@ def _arrays(episodes: list[list[dict[str, Any]]]) -> dict[str, np.ndarray]:
     return out
 
 
+def _shifted(achieved_goals: np.ndarray, shift: int) -> np.ndarray:
+    """achieved_goals with each episode's row j holding ag_{j+shift} (NaN past either end)."""
+    out = np.full_like(achieved_goals, np.nan)
+    if shift > 0:
+        out[:, :-shift] = achieved_goals[:, shift:]
+    elif shift < 0:
+        out[:, -shift:] = achieved_goals[:, :shift]
+    else:
+        out[:] = achieved_goals
+    return out
+
+
 def reference_sample(
     episodes: list[list[dict[str, Any]]],
     batch_size: int,
@@ -146,16 +168,18 @@ def reference_sample(
     compute_reward: Callable,
     *,
     finished: int,
-    next_goal: str = "new",
-    relabel: bool = True,
+    mistake: str | None = None,
 ) -> dict[str, np.ndarray]:
     """The sample the sheet prescribes from the first ``finished`` episodes (float64).
 
-    The keywords make the named mistakes: ``next_goal="old"`` keeps the stored goal in
-    next_obs, ``relabel=False`` skips relabelling, a larger ``finished`` samples the running
-    episode too.
+    ``mistake`` makes a named wrong sample (``_MISTAKES``): ``"old goal in next_obs"``,
+    ``"no relabelling"``, ``"stored reward"``, ``"flags merged"``, ``"uniforms swapped"``, ``"achieved goal of obs"`` (row t + 1 holds
+    ag_t) or ``"achieved goal one row early"`` (row t holds ag_{t+1}); a larger ``finished``
+    samples the running episode too.
     """
     a = _arrays(episodes)
+    shift = {"achieved goal of obs": -1, "achieved goal one row early": 1}.get(mistake, 0)
+    achieved = _shifted(a["achieved_goals"], shift)
     lengths = a["lengths"][:finished]
     starts = np.cumsum(lengths) - lengths
     flat = rng.integers(0, lengths.sum(), size=batch_size)
@@ -164,19 +188,27 @@ def reference_sample(
     stored = {"episode": episode, "t": t, "desired_goal": a["desired_goal"][episode, t]}
     stored["reward"] = a["reward"][episode, t]
     u_relabel, u_future = rng.random(batch_size), rng.random(batch_size)
-    if relabel:
-        goal, reward = relabel_future(
-            stored, a["achieved_goals"], a["lengths"], u_relabel, u_future, k, compute_reward
-        )
-    else:
+    if mistake == "uniforms swapped":
+        u_relabel, u_future = u_future, u_relabel
+    goal, reward = relabel_future(
+        stored, achieved, a["lengths"], u_relabel, u_future, k, compute_reward
+    )
+    if mistake == "no relabelling":
         goal, reward = stored["desired_goal"], stored["reward"]
-    old_goal = stored["desired_goal"] if next_goal == "old" else goal
+    if mistake == "stored reward":
+        reward = stored["reward"]
+    next_goal = stored["desired_goal"] if mistake == "old goal in next_obs" else goal
+    terminated = a["terminated"][episode, t]
+    if mistake == "flags merged":
+        terminated = np.maximum(terminated, a["truncated"][episode, t])
     return {
-        "obs": np.concatenate([a["observation"][episode, t], goal], axis=-1),
+        "state of obs": a["observation"][episode, t],
+        "goal of obs": goal,
         "action": a["action"][episode, t],
         "reward": reward,
-        "next_obs": np.concatenate([a["observation"][episode, t + 1], old_goal], axis=-1),
-        "terminated": a["terminated"][episode, t],
+        "state of next_obs": a["observation"][episode, t + 1],
+        "goal of next_obs": next_goal,
+        "terminated": terminated,
         "truncated": a["truncated"][episode, t],
     }
 
@@ -247,8 +279,60 @@ def _check_limits(cls: Any, episodes: list, exercise: str) -> None:
     )
 
 
+_MISTAKES = {  # reference_sample's mistakes -> what the student reads (first match wins)
+    "old goal in next_obs": "next_obs keeps the stored goal while obs has the new one: the "
+    "target is about reaching the same goal g' from s_{t+1}",
+    "stored reward": "the goals are relabelled but the reward is the stored one: use the "
+    "reward your relabel_future returns",
+    "no relabelling": "nothing was relabelled: call your relabel_future on the drawn transitions",
+    "flags merged": "terminated was stored as terminated or truncated: a time-limit "
+    "truncation would then stop bootstrapping. Store the two flags apart",
+    "uniforms swapped": "u_future was drawn before u_relabel: draw u_relabel = rng.random(B) "
+    "first, then u_future = rng.random(B)",
+    "achieved goal of obs": "achieved_goals is one row late: row t + 1 must hold the achieved "
+    "goal of s_{t+1}, next_obs['achieved_goal'] of transition t (row 0 is obs['achieved_goal'] "
+    "of the episode's first transition)",
+    "achieved goal one row early": "achieved_goals is one row early: row t holds the achieved "
+    "goal of s_t (row 0 from the first obs, row t + 1 from next_obs of transition t)",
+}
+_ROWS_HINT = (
+    "flat = rng.integers(0, n) numbers the transitions of the finished episodes episode by "
+    "episode (episode e's are starts[e] … starts[e] + L_e − 1); each sampled row must be that "
+    "transition's. observation[0] of each state here is 100·episode + t."
+)
+_RELABEL_HINT = (
+    "after flat, draw u_relabel = rng.random(B) and then u_future = rng.random(B), and call "
+    "relabel_future(batch, achieved_goals, lengths, u_relabel, u_future, k, compute_reward), "
+    "achieved_goals[e, t] being the achieved goal of s_t; obs = (s_t, g') and next_obs = "
+    "(s_{t+1}, g')."
+)
+
+
 def _sample(buffer: Any, size: int, seed: int, exercise: str) -> dict[str, np.ndarray]:
-    return stage4._sampled(buffer, size, seed, exercise)
+    """The student's sample (float32 tensors, section 4's keys), as float64 arrays."""
+    batch = stage4._sampled(buffer, size, seed, exercise, keep_tensors=True)
+    for key, tensor in batch.items():
+        if tensor.dtype != torch.float32:
+            raise CheckFailed(
+                f"{exercise}: batch[{key!r}] is {tensor.dtype}; return float32 tensors (the "
+                "networks are float32, and a float64 batch fails in the first update with "
+                "'mat1 and mat2 must have the same dtype'): np.asarray(x, np.float32)."
+            )
+    return {key: to_numpy(tensor) for key, tensor in batch.items()}
+
+
+def _parts(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A batch with obs and next_obs split into their state and goal parts."""
+    parts = {key: value for key, value in batch.items() if key not in ("obs", "next_obs")}
+    for key in ("obs", "next_obs"):
+        if batch[key].ndim != 2 or batch[key].shape[1] != _OBS + _GOAL:
+            raise CheckFailed(
+                f"goal_replay_buffer: batch[{key!r}] has shape {batch[key].shape}, expected "
+                f"(B, {_OBS + _GOAL}): the observation ({_OBS}) then the goal ({_GOAL})."
+            )
+        parts[f"state of {key}"] = batch[key][:, :_OBS]
+        parts[f"goal of {key}"] = batch[key][:, _OBS:]
+    return parts
 
 
 def _check_finished_only(exercise: str, obs: np.ndarray) -> None:
@@ -280,34 +364,28 @@ def check_goal_replay_buffer(cls: Any, seed: int = 0) -> None:
             f"len(buffer) is {len(buffer)}, expected {added}: train compares it with "
             "learning_starts."
         )
-    got = _sample(buffer, 64, seed, exercise)
+    got = _parts(_sample(buffer, 64, seed, exercise))
+    _check_finished_only(exercise, got["state of obs"])
 
-    def variant(**kw: Any) -> dict[str, np.ndarray]:
-        options = {"finished": len(_LENGTHS), **kw}
+    def variant(mistake: str | None = None, finished: int = len(_LENGTHS)):
+        rng = np.random.default_rng(seed)
         return reference_sample(
-            episodes, 64, np.random.default_rng(seed), k, _negative_distance, **options
+            episodes, 64, rng, k, _negative_distance, finished=finished, mistake=mistake
         )
 
     expected = variant()
-    _check_finished_only(exercise, got["obs"])
-    mistakes = {  # next_obs's mistake first: with no relabelling at all, obs differs already
-        "next_obs keeps the stored goal while obs has the new one: the target is about "
-        "reaching the same goal g' from s_{t+1}": variant(next_goal="old"),
-        "nothing was relabelled: call your relabel_future on the drawn transitions": variant(
-            relabel=False
-        ),
-    }
-    for key in stage4._BATCH_KEYS:
+    wrong = {description: variant(mistake) for mistake, description in _MISTAKES.items()}
+    inputs = f"a sample of 64 from episodes of {_LENGTHS} steps and a running one, k = {k}"
+    for part in expected:
+        relabelled = part.startswith("goal") or part == "reward"
         compare(
-            f"{exercise} (batch[{key!r}])",
-            got[key],
-            expected[key],
-            inputs=f"a sample of 64 from episodes of {_LENGTHS} steps and a running one, k = {k}",
+            f"{exercise} ({part})",
+            got[part],
+            expected[part],
+            inputs=inputs,
             atol=1e-5,
-            mistakes={what: wrong[key] for what, wrong in mistakes.items()},
-            hint="draw flat = rng.integers(0, n), then u_relabel = rng.random(B), then u_future "
-            "= rng.random(B), in that order; obs = (s_t, g') and next_obs = (s_{t+1}, g'); "
-            "observation[0] of each state is 100·episode + t.",
+            mistakes={what: sample[part] for what, sample in wrong.items()},
+            hint=_RELABEL_HINT if relabelled else _ROWS_HINT,
         )
     _check_limits(cls, episodes, exercise)
     passed(exercise, "whole episodes; finished ones sampled; g' in obs and next_obs alike")

@@ -816,7 +816,11 @@ def _fill(buffer: Any, rows: list[dict[str, Any]], exercise: str) -> None:
 _BATCH_KEYS = ("obs", "action", "reward", "next_obs", "terminated", "truncated")
 
 
-def _sampled(buffer: Any, size: int, seed: int, exercise: str) -> dict[str, np.ndarray]:
+def _sampled(
+    buffer: Any, size: int, seed: int, exercise: str, keep_tensors: bool = False
+) -> dict[str, Any]:
+    """``buffer.sample(size, default_rng(seed))``, checked for its keys and torch tensors; as
+    float64 arrays (``keep_tensors``: the tensors themselves)."""
     batch = call_student(buffer.sample, size, np.random.default_rng(seed), exercise=exercise)
     if not isinstance(batch, dict) or set(_BATCH_KEYS) - set(batch):
         keys = sorted(batch) if isinstance(batch, dict) else type(batch).__name__
@@ -829,6 +833,8 @@ def _sampled(buffer: Any, size: int, seed: int, exercise: str) -> dict[str, np.n
                 f"{exercise}: batch[{key!r}] is a {type(batch[key]).__name__}; return torch "
                 "tensors (torch.as_tensor), the losses compute on them."
             )
+    if keep_tensors:
+        return {key: batch[key] for key in _BATCH_KEYS}
     return {key: to_numpy(batch[key]) for key in _BATCH_KEYS}
 
 
