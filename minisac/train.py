@@ -454,6 +454,14 @@ def _restore(run: _Run) -> bool:
             f"{ckpt['config']['seed']}; resume it with the same --env and --seed."
         )
     run.agent.load_state_dict(ckpt["agent"])
+    if "actor_optimizer" not in ckpt["agent"]:
+        warnings.warn(
+            f"{run_dir / CHECKPOINT} holds the networks only, no optimiser state (a shipped "
+            f"checkpoint, stripped by tools/strip_snapshot_optimizers.py): resuming at step "
+            f"{ckpt['step']} restarts Adam's moment estimates from zero, so the run will not "
+            f"match an uninterrupted one exactly.",
+            stacklevel=4,  # the caller of train()
+        )
     run.step, run.episode, run.updates = ckpt["step"], ckpt["episode"], ckpt["updates"]
     run.t0 = -ckpt["time_s"]  # seconds already trained; _open_run adds the clock
     run.rng.bit_generator.state = ckpt["numpy_rng"]

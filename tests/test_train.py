@@ -2,6 +2,9 @@
 
 import csv
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +195,22 @@ def test_find_results_dir_looks_in_the_folder_and_above(tmp_path):
     assert find_results_dir(tmp_path / "course/notebooks") == tmp_path / "course/results"
     with pytest.raises(FileNotFoundError, match="open the notebook from the course's notebooks/"):
         find_results_dir(tmp_path / "elsewhere")
+
+
+def test_a_stripped_checkpoint_resumes_with_a_warning(tmp_path):
+    """A shipped checkpoint holds the networks only (tools/strip_snapshot_optimizers.py): its
+    evaluation is unchanged, and resuming it says that Adam restarts."""
+    config = tiny(tmp_path / "run", steps=400)
+    train(config, stop_after=200)
+    before = torch.load(tmp_path / "run/checkpoint.pt", weights_only=False)
+    tool = Path(__file__).resolve().parents[1] / "tools" / "strip_snapshot_optimizers.py"
+    done = subprocess.run([sys.executable, tool, tmp_path], capture_output=True, text=True)
+    assert done.returncode == 0 and "stripped" in done.stdout, done.stderr
+    after = torch.load(tmp_path / "run/checkpoint.pt", weights_only=False)
+    assert not [k for k in after["agent"] if k.endswith("_optimizer")]
+    for name in ("actor", "critic", "critic_target"):
+        for key, value in before["agent"][name].items():
+            assert torch.equal(after["agent"][name][key], value)
+    with pytest.warns(UserWarning, match="no optimiser state"):
+        result = train(config, resume=True)
+    assert result["status"] == "finished"
