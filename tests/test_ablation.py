@@ -205,13 +205,15 @@ def test_the_sheet_shows_the_banks_questions_and_has_an_answer_cell_for_each():
 
 
 def test_the_experiment_is_skipped_by_the_grader():
-    """The cells that train for minutes carry grade:skip; the graded cells all come before."""
+    """The cells that train for minutes carry grade:skip: from the first that trains to the last
+    that reads its curves (the stretch's graded cells come after them)."""
     cells = [c for c in jupytext.read(SOLUTION).cells if c.cell_type == "code"]
     training = [i for i, c in enumerate(cells) if "run_seeds(" in c.source]
-    graded = [i for i, c in enumerate(cells) if c.metadata.get("minisac")]
-    assert training and max(graded) < min(training)
-    for i in range(min(training), len(cells)):
+    last = max(i for i, c in enumerate(cells) if "curves" in c.source)
+    assert training and min(training) < last
+    for i in range(min(training), last + 1):
         assert "grade:skip" in cells[i].metadata.get("tags", []), cells[i].source[:60]
+        assert not cells[i].metadata.get("minisac"), cells[i].source[:60]
 
 
 def test_release_for_notebook_08_is_the_two_questions(tmp_path):
