@@ -179,3 +179,15 @@ def test_the_probe_run_passes_and_refuses_minisac_objects():
     )
     with pytest.raises(CheckFailed, match="minisac.nets"):
         maze._probe("run_maze", borrowed["run_maze"], seed=0)
+
+
+def test_a_broken_piece_stops_the_learning_check_before_it_trains():
+    """In a notebook the maze's learning check first re-runs every piece's check, its own three
+    and the capstone's: a buffer broken since its check ran is named, nothing is trained."""
+    old, new = BUFFER_MUTATIONS[0][0]
+    run_maze = namespace({"goal_replay_buffer": (old, new)})["run_maze"]
+    with pytest.raises(CheckFailed, match="your GoalReplayBuffer does not pass its own check"):
+        maze.check_run_maze(run_maze)
+    broken_train = {"train": ("warming_up = len(buffer) < learning_starts", "warming_up = False")}
+    with pytest.raises(CheckFailed, match="your train does not pass its own check"):
+        maze.check_run_maze(namespace(broken_train)["run_maze"])

@@ -35,8 +35,6 @@ objects are only called, and what comes back is data.
 
 from __future__ import annotations
 
-import contextlib
-import io
 from collections.abc import Callable
 from typing import Any
 
@@ -400,22 +398,7 @@ def _probe_run(exercise: str, fn: Callable, ablation: str | None, seed: int) -> 
 
 def _recheck_ablated_agent(exercise: str, fn: Callable, seed: int) -> None:
     """In a notebook: re-run the AblatedAgent check (the grader sees only run_ablation)."""
-    try:
-        cls = stage4._student_globals(fn)["AblatedAgent"]
-    except Exception:
-        return
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            check_ablated_agent(cls, seed=seed)
-    except NotImplementedYet:
-        raise NotImplementedYet(
-            f"{exercise}: your AblatedAgent is not implemented yet; fill it in first."
-        ) from None
-    except CheckFailed as err:
-        raise CheckFailed(
-            f"{exercise}: your AblatedAgent does not pass its own check any more. Its check "
-            f"says:\n{err}"
-        ) from None
+    stage4._recheck_pieces(exercise, fn, seed, (("AblatedAgent", check_ablated_agent),))
 
 
 def check_run_ablation(fn: Callable, seed: int = 0) -> None:

@@ -32,8 +32,6 @@ objects are only called, and what comes back is data.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import time
 from collections.abc import Callable
@@ -433,31 +431,14 @@ def check_goal_agent(cls: Any, seed: int = 0) -> None:
 # The maze learns
 # ==============================================================================================
 def _recheck(exercise: str, fn: Callable, seed: int) -> None:
-    """In a notebook: re-run the checks of the maze's pieces (the grader sees only run_maze)."""
-    stage4._recheck_pieces(exercise, fn, seed)
-    names = stage4._student_globals(fn)
-    pieces = (
+    """In a notebook: re-run the checks of the capstone's and the maze's pieces (the grader sees
+    only run_maze)."""
+    maze_pieces = (
         ("relabel_future", her_checks.check_relabel_future),
         ("GoalReplayBuffer", check_goal_replay_buffer),
         ("GoalAgent", check_goal_agent),
     )
-    for name, check in pieces:
-        try:
-            piece = names[name]
-        except Exception:
-            continue
-        try:
-            with contextlib.redirect_stdout(io.StringIO()):
-                check(piece, seed=seed)
-        except NotImplementedYet:
-            raise NotImplementedYet(
-                f"{exercise}: your {name} is not implemented yet; fill it in first."
-            ) from None
-        except CheckFailed as err:
-            raise CheckFailed(
-                f"{exercise}: your {name} does not pass its own check any more. Its check "
-                f"says:\n{err}"
-            ) from None
+    stage4._recheck_pieces(exercise, fn, seed, (*stage4._PIECES, *maze_pieces))
 
 
 def _probe(exercise: str, fn: Callable, seed: int) -> None:

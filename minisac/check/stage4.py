@@ -1441,10 +1441,11 @@ def _student_globals(fn: Callable) -> Any:
         return {}
 
 
-def _recheck_pieces(exercise: str, fn: Callable, seed: int) -> None:
-    """Re-run the check of every piece found next to ``fn`` (the notebook's globals)."""
+def _recheck_pieces(exercise: str, fn: Callable, seed: int, pieces=_PIECES) -> None:
+    """Re-run the check of every piece found next to ``fn`` (the notebook's globals):
+    ``pieces`` is ``(name, check)`` pairs, by default those of sections 1-10."""
     names = _student_globals(fn)
-    for name, check in _PIECES:
+    for name, check in pieces:
         try:
             piece = names[name]
         except Exception:
