@@ -42,6 +42,7 @@ from pathlib import Path
 import fsspec
 
 import minisac
+from minisac import faults
 from minisac.sweep import (
     STOP_AT_EPISODE_END,
     RunOutcome,
@@ -110,11 +111,18 @@ def check_versions(driver: dict[str, str], where: str = "this worker") -> None:
 
 
 def runtime_env() -> dict:
-    """Ship minisac's code with every task, and keep each run single-threaded."""
+    """Ship minisac's code with every task, and keep each run single-threaded.
+
+    A fault-injection gate set on the driver (``MINISAC_FAULT_GATE``, tests only: see
+    :mod:`minisac.faults`) reaches the workers too.
+    """
+    env_vars = {"OMP_NUM_THREADS": "1"}
+    if os.environ.get(faults.GATE_VARIABLE):
+        env_vars[faults.GATE_VARIABLE] = os.environ[faults.GATE_VARIABLE]
     return {
         "py_modules": [str(Path(minisac.__file__).parent)],
         "excludes": ["__pycache__"],
-        "env_vars": {"OMP_NUM_THREADS": "1"},
+        "env_vars": env_vars,
     }
 
 

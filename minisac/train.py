@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from minisac import faults
 from minisac.buffer import ReplayBuffer
 from minisac.distributions import ActionBounds
 from minisac.envs import check_env_id, goal_reward_function, make_env
@@ -298,11 +299,16 @@ def evaluate(
 # Training: the state one call of train() advances
 # ----------------------------------------------------------------------------------------------
 class _StopRequest:
-    """SIGINT handler: the first Ctrl-C stops at the next episode end, the second at once."""
+    """SIGINT handler: the first Ctrl-C stops at the next episode end, the second at once.
 
-    def __init__(self) -> None:
+    ``on_request()`` runs when the first stop is asked for (the trainer reports it to the
+    fault-injection gate, :mod:`minisac.faults`).
+    """
+
+    def __init__(self, on_request=None) -> None:
         self.requested = False
         self.previous = None
+        self.on_request = on_request
 
     def __enter__(self):
         try:
@@ -316,6 +322,8 @@ class _StopRequest:
             raise KeyboardInterrupt
         self.requested = True
         print("\nstopping at the end of this episode (Ctrl-C again to stop now)", file=sys.stderr)
+        if self.on_request is not None:
+            self.on_request()
 
     def __exit__(self, *exc) -> None:
         if self.previous is not None:
@@ -655,6 +663,7 @@ def _save_checkpoint(run: _Run) -> None:
     atomic_save(_checkpoint_state(run), run.run_dir / CHECKPOINT)
     if run.config.save_buffer:
         atomic_save(run.buffer.state_dict(), run.run_dir / BUFFER)
+    faults.reached("checkpoint", run.run_dir, run.step)  # a test may hold the run here
 
 
 def _save_snapshot(run: _Run) -> None:
@@ -699,8 +708,12 @@ def train(
     """
     run = _open_run(config, resume, command)
     status = "finished"
+
+    def report_stop() -> None:  # to the fault-injection gate, where a test has set one
+        faults.reached("stop", run.run_dir, run.step)
+
     try:
-        with _StopRequest() as stop:
+        with _StopRequest(on_request=report_stop) as stop:
             while run.step < config.steps:
                 done = _act_and_step(run)
                 _learn(run)

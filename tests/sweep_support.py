@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from minisac.faults import Gate, wait_until
+
 # Small Pendulum runs with an exact resume (save_buffer): four episodes of 200 steps each.
 STEPS = 800
 BASE = {
@@ -49,17 +51,19 @@ def write_spec(path: Path, out: Path, seeds: list[int], grid: dict, steps: int =
 RAY_TOKEN = secrets.token_hex(32)
 
 
-def environment() -> dict:
-    """The environment of the sweep commands and the Ray nodes the tests start."""
+def environment(gate: Gate | None = None) -> dict:
+    """The environment of the sweep commands and the Ray nodes the tests start; with ``gate``,
+    the runs report to that fault-injection gate (:mod:`minisac.faults`)."""
     return {
         **os.environ,
         "OMP_NUM_THREADS": "1",
         "RAY_USAGE_STATS_ENABLED": "0",
         "RAY_AUTH_TOKEN": RAY_TOKEN,
+        **(gate.env() if gate is not None else {}),
     }
 
 
-def start_sweep(spec: Path, log: Path, *options: str) -> subprocess.Popen:
+def start_sweep(spec: Path, log: Path, *options: str, gate: Gate | None = None) -> subprocess.Popen:
     """`python -m minisac sweep SPEC OPTIONS` in a session of its own, as a terminal runs it;
     its cwd is the spec's folder (not the repository, so Ray ships minisac with the job)."""
     command = [sys.executable, "-m", "minisac", "sweep", str(spec), *options]
@@ -67,36 +71,40 @@ def start_sweep(spec: Path, log: Path, *options: str) -> subprocess.Popen:
         return subprocess.Popen(
             command,
             cwd=spec.parent,
-            env=environment(),
+            env=environment(gate),
             stdout=out,
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
 
 
-def run_sweep_command(spec: Path, log: Path, *options: str, timeout: float = 600) -> int:
+# The bound on a whole sweep of these small runs (seconds each on this machine): only against a
+# hang, never a race, since the tests act on held runs (minisac.faults), not on the clock.
+SWEEP_TIMEOUT_S = 900
+
+
+def run_sweep_command(spec: Path, log: Path, *options: str) -> int:
     """Run the sweep to its end; its exit status."""
     process = start_sweep(spec, log, *options)
-    return process.wait(timeout=timeout)
+    return process.wait(timeout=SWEEP_TIMEOUT_S)
 
 
-def press_ctrl_c(process: subprocess.Popen, timeout: float = 300) -> tuple[int, float]:
-    """SIGINT to the sweep's process group, as Ctrl-C in its terminal; (exit status, delay)."""
-    t0 = time.monotonic()
+def press_ctrl_c(process: subprocess.Popen) -> None:
+    """SIGINT to the sweep's process group, as Ctrl-C in its terminal."""
     os.killpg(process.pid, signal.SIGINT)
-    status = process.wait(timeout=timeout)
+
+
+def exit_status(process: subprocess.Popen) -> tuple[int, float]:
+    """Wait for the process to exit: (exit status, seconds waited)."""
+    t0 = time.monotonic()
+    status = process.wait(timeout=SWEEP_TIMEOUT_S)
     return status, time.monotonic() - t0
 
 
-def wait_for(condition, what: str, timeout: float = 300, poll: float = 0.2):
-    """Poll ``condition()`` until it is truthy (its value) or fail after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(poll)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+def wait_for(condition, what: str, process=None, log: Path | None = None, timeout: float = 900):
+    """Poll ``condition()`` until it is truthy (its value); fails as soon as ``process`` has
+    exited (with ``log``), and after ``timeout`` seconds only against a hang."""
+    return wait_until(condition, what, process=process, log=log, timeout=timeout)
 
 
 def progress_without_time(run_dir: Path) -> list[dict]:

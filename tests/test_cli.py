@@ -111,12 +111,16 @@ def test_verbs_are_registered_and_extensible():
 
 def test_sigint_then_resume_continues_exactly(tmp_path):
     """A real Ctrl-C: the run stops at the episode end with a checkpoint; --resume finishes it
-    with the same rows as an uninterrupted run."""
+    with the same rows as an uninterrupted run. The Ctrl-C lands while the run is held by the
+    fault gate (minisac.faults) after its checkpoint at step 400, so where it stops does not
+    depend on how fast this machine is."""
     import csv
+    import os
     import signal
     import subprocess
     import sys
-    import time
+
+    from minisac.faults import Gate
 
     def command(out, *extra):
         return [
@@ -156,18 +160,23 @@ def test_sigint_then_resume_continues_exactly(tmp_path):
 
     straight = subprocess.run(command(tmp_path / "a"), capture_output=True, text=True)
     assert straight.returncode == 0, straight.stderr
-    proc = subprocess.Popen(command(tmp_path / "b"), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    progress = tmp_path / "b" / "progress.csv"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (
-        progress.exists() and len(progress.read_text().splitlines()) >= 3
-    ):
-        time.sleep(0.05)
+    gate = Gate(tmp_path / "gate")
+    gate.hold("checkpoint", 400)
+    log = tmp_path / "b.log"
+    with log.open("w") as out:
+        proc = subprocess.Popen(
+            command(tmp_path / "b"),
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **gate.env()},
+        )
+    gate.wait("checkpoint", 400, process=proc, log=log)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err.decode()
-    interrupted = rows(progress)
-    assert 2 <= len(interrupted) < 5  # stopped early, at an episode end
+    gate.wait("stop", process=proc, log=log)
+    gate.release_all()
+    assert proc.wait(timeout=900) == 130, log.read_text()
+    interrupted = rows(tmp_path / "b" / "progress.csv")
+    assert [row["step"] for row in interrupted] == ["200", "400", "600"]  # the next episode end
     resumed = subprocess.run(command(tmp_path / "b", "--resume"), capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     for name in ("progress.csv", "eval.csv"):

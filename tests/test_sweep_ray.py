@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 from sweep_support import (
+    STEPS,
     environment,
+    exit_status,
     last_eval_step,
     press_ctrl_c,
     progress_steps,
@@ -23,6 +25,7 @@ from sweep_support import (
     write_spec,
 )
 
+from minisac.faults import Gate
 from minisac.sweep import load_spec
 from minisac.sweep_ray import describe_failure
 
@@ -63,74 +66,51 @@ def cluster():
         subprocess.run([RAY, "stop", "--force"], env=environment(), capture_output=True)
 
 
-def training_workers() -> dict[int, str]:
-    """Ray workers training a run now: pid -> run name (from the files the run holds open
-    in its temporary folder, ``.../minisac-run-*/<run name>/progress.csv``)."""
-    found = {}
-    for proc in Path("/proc").glob("[0-9]*"):
-        try:
-            if b"ray::train_on_worker" not in (proc / "cmdline").read_bytes():
-                continue
-            for fd in (proc / "fd").iterdir():
-                target = Path(os.readlink(fd))
-                if target.name == "progress.csv" and target.parent.parent.name.startswith(
-                    "minisac-run-"
-                ):
-                    found[int(proc.name)] = target.parent.name
-        except OSError:
-            continue
-    return found
-
-
-# Ten episodes of 200 steps: a run resumed from its first checkpoint has nine to go, so the
-# Ctrl-C that follows its resume lands well before its last episode. (With four, on an idle
-# machine, the resumed run was in its last episode when the stop reached it, and it finished:
-# exit 0, nothing left to resume.)
-STEPS = 2000
-
-
-def just_checkpointed(storage: Path) -> set[str]:
-    """The runs whose first checkpoint (step 200) is their last in storage."""
+def just_checkpointed(storage: Path, step: int) -> set[str]:
+    """The runs whose checkpoint in storage is the one of ``step``."""
     return {
-        p.parent.name for p in storage.glob("*/checkpoint.pt") if progress_steps(p.parent) == 200
+        p.parent.name for p in storage.glob("*/checkpoint.pt") if progress_steps(p.parent) == step
     }
 
 
 def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
+    """Two runs of four 200-step episodes, one per node, each held by the fault gate
+    (minisac.faults) just after a checkpoint while the test acts, so nothing here races the
+    clock: a worker is killed while held, its retry resumes from storage and is held again,
+    then Ctrl-C, and the runs are released only once both have seen the stop."""
     grid = {"alpha": ["auto", 0.2]}
-    local_spec = write_spec(tmp_path / "local.toml", tmp_path / "local", [0, 1], grid, STEPS)
-    ray_spec = write_spec(tmp_path / "ray.toml", tmp_path / "ray", [0, 1], grid, STEPS)
+    local_spec = write_spec(tmp_path / "local.toml", tmp_path / "local", [0], grid)
+    ray_spec = write_spec(tmp_path / "ray.toml", tmp_path / "ray", [0], grid)
     log = tmp_path / "sweep.log"
     assert run_sweep_command(local_spec, log, "--workers", "2") == 0, log.read_text()
 
     storage = tmp_path / "storage"  # not out/: the runs' files reach out/ only through it
     options = ["--backend", "ray", "--address", cluster, "--storage", storage.as_uri()]
-    process = start_sweep(ray_spec, log, *options)
-    # Once every run has started (a retry would otherwise queue behind the runs not started),
-    # a worker dies just after its run's first checkpoint: Ray runs its task again, which
-    # resumes from storage with three episodes to go.
     sweep = load_spec(ray_spec)
-    victims = wait_for(
-        lambda: (
-            storage.exists()
-            and len(list(storage.iterdir())) == len(sweep.runs)
-            and [
-                pid for pid, run in training_workers().items() if run in just_checkpointed(storage)
-            ]
-        ),
-        "a worker of the last runs, just after its first checkpoint",
-        timeout=600,
-    )
-    os.kill(victims[0], signal.SIGKILL)
-    resumed = wait_for(
-        lambda: [d for d in storage.iterdir() if resume_lines(d)], "a run resumed after the kill"
-    )
-    assert "buffer: restored" in resume_lines(resumed[0])[0]
-    # Ctrl-C: the running runs checkpoint at their episode end, no new run starts.
-    status, delay = press_ctrl_c(process)
-    print(f"two-node Ray: Ctrl-C to exit {delay:.1f} s")
+    names = {plan.name for plan in sweep.runs}
+    gate = Gate(tmp_path / "gate")
+    gate.hold("checkpoint", 200)
+    gate.hold("checkpoint", 400)
+    process = start_sweep(ray_spec, log, *options, gate=gate)
+    # Both runs held after their first checkpoint, and that checkpoint in storage: kill one.
+    held = gate.wait("checkpoint", 200, count=2, process=process, log=log)
+    wait_for(lambda: just_checkpointed(storage, 200) == names, "both checkpoints in storage",
+             process=process, log=log)  # fmt: skip
+    victim = held[0]
+    os.kill(victim["pid"], signal.SIGKILL)
+    # Ray runs its task again, which resumes from storage (buffer and all) and is held at 400.
+    gate.wait("checkpoint", 400, process=process, log=log, runs={victim["run"]})
+    resumed = wait_for(lambda: resume_lines(storage / victim["run"]), "the resume in storage",
+                       process=process, log=log)  # fmt: skip
+    assert "buffer: restored" in resumed[0]
+    # Ctrl-C: the runs see the stop while held, then go on to their next episode end and stop.
+    press_ctrl_c(process)
+    gate.wait("stop", count=2, process=process, log=log)
+    gate.release_all()
+    status, delay = exit_status(process)
+    print(f"two-node Ray: exit {delay:.1f} s after the release")
     assert status == 130, log.read_text()
-    assert any(last_eval_step(plan.run_dir) < STEPS for plan in sweep.runs), "nothing left to do"
+    assert all(last_eval_step(plan.run_dir) < STEPS for plan in sweep.runs), "nothing left to do"
     # The same command again finishes every run, exactly as the uninterrupted local sweep.
     assert run_sweep_command(ray_spec, log, *options) == 0, log.read_text()
     assert (tmp_path / "ray/sweep.csv").read_bytes() == (tmp_path / "local/sweep.csv").read_bytes()

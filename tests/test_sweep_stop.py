@@ -10,8 +10,10 @@ import pytest
 import torch
 from sweep_support import (
     STEPS,
+    exit_status,
     last_eval_step,
     press_ctrl_c,
+    progress_steps,
     progress_without_time,
     run_sweep_command,
     start_sweep,
@@ -19,6 +21,7 @@ from sweep_support import (
     write_spec,
 )
 
+from minisac.faults import Gate
 from minisac.sweep import StopWatcher, load_spec
 from minisac.sweep_ray import FolderSync, RunStore, VersionMismatch, check_versions, versions
 from minisac.train import train
@@ -30,20 +33,28 @@ def test_ctrl_c_checkpoints_the_running_run_and_starts_no_new_one(tmp_path):
     spec = write_spec(tmp_path / "seeds.toml", tmp_path / "out", [0, 1], {"alpha": ["auto"]})
     sweep = load_spec(spec)
     log = tmp_path / "sweep.log"
-    process = start_sweep(spec, log, "--workers", "1")
     first = sweep.runs[0].run_dir
-    wait_for(lambda: (first / "checkpoint.pt").exists(), "the first run's first checkpoint")
-    status, delay = press_ctrl_c(process)
-    print(f"local backend: Ctrl-C to exit {delay:.1f} s")
+    # The first run is held just after its first checkpoint (step 200 of 800) while Ctrl-C is
+    # pressed, and released once it has seen the stop: it stops at its next episode end (400),
+    # however fast this machine is.
+    gate = Gate(tmp_path / "gate")
+    gate.hold("checkpoint", 200)
+    process = start_sweep(spec, log, "--workers", "1", gate=gate)
+    gate.wait("checkpoint", 200, process=process, log=log, runs={first.name})
+    press_ctrl_c(process)
+    gate.wait("stop", process=process, log=log, runs={first.name})
+    gate.release_all()
+    status, delay = exit_status(process)
+    print(f"local backend: exit {delay:.1f} s after the release")
     assert status == 130, log.read_text()
-    assert last_eval_step(first) < STEPS
+    assert last_eval_step(first) < STEPS and progress_steps(first) == 400
     assert (first / "checkpoint.pt").exists() and (first / "buffer.pt").exists()
     started = sorted(p.name for p in (tmp_path / "out").iterdir() if p.is_dir())
     assert started == [sweep.runs[0].name], "a queued run started after Ctrl-C"
     assert "not started (the sweep was stopped)" in log.read_text()
 
     assert run_sweep_command(spec, log, "--workers", "1") == 0, log.read_text()
-    assert "resumed at step" in (first / "COMMAND.txt").read_text()
+    assert "resumed at step 400" in (first / "COMMAND.txt").read_text()
     for plan in sweep.runs:  # each run exactly as if never interrupted
         reference = tmp_path / "reference" / plan.name
         train(dataclasses.replace(plan.config, out=str(reference)))
@@ -56,7 +67,7 @@ def test_stop_watcher_passes_each_level_on_as_one_sigint():
     with StopWatcher(lambda: level[0]):
         previous = signal.signal(signal.SIGINT, lambda *_: received.append(len(received) + 1))
         level[0] = 2
-        wait_for(lambda: len(received) == 2, "two simulated SIGINTs", timeout=10)
+        wait_for(lambda: len(received) == 2, "two simulated SIGINTs", timeout=120)
         signal.signal(signal.SIGINT, previous)
     assert received == [1, 2]
 
