@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: course test setup browser lint exercises notebooks portability gallery clean
+.PHONY: course test setup browser lint exercises notebooks portability gallery stress clean
 
 $(STAMP): environment.lock pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "minisac needs Python 3.11, found " + sys.version' \
@@ -52,6 +52,13 @@ notebooks: setup
 # (PROFILES="no-avx threads2" for some; see tools/portability.py).
 portability: setup
 	$(BIN)/python tools/portability.py $(foreach p,$(PROFILES),--profile $(p))
+
+# The tests that interrupt, kill or time out a process (marker `interrupts`), REPEATS times as the
+# machine is and REPEATS times beside two CPU-burning processes, interleaved: pass counts and
+# times per test (docs/test-timing.md). Needs the Ray extra for the two-node Ray test.
+REPEATS ?= 10
+stress: setup
+	$(BIN)/python tools/stress.py --repeats $(REPEATS) --burners 2 --out stress.json
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -109,6 +109,7 @@ def test_verbs_are_registered_and_extensible():
         del COMMANDS["hello"]
 
 
+@pytest.mark.interrupts
 def test_sigint_then_resume_continues_exactly(tmp_path):
     """A real Ctrl-C: the run stops at the episode end with a checkpoint; --resume finishes it
     with the same rows as an uninterrupted run. The Ctrl-C lands while the run is held by the

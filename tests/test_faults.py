@@ -11,6 +11,8 @@ import pytest
 from minisac import faults
 from minisac.faults import Gate
 
+pytestmark = pytest.mark.interrupts  # a process it starts is held, killed or stopped
+
 # A process that reaches the checkpoint point of a run called "run_a" at step 200, then exits.
 REACH = "from minisac import faults; faults.reached('checkpoint', 'out/run_a', 200)"
 

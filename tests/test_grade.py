@@ -234,6 +234,7 @@ def _row(graded, student, exercise):
     return matches[0]
 
 
+@pytest.mark.interrupts
 @pytest.mark.parametrize("student", list(EXPECTED))
 def test_crafted_submission_gets_its_documented_outcome(graded, student):
     spi_status, spi_says, sbb_status, sbb_says, total = EXPECTED[student]
@@ -246,10 +247,14 @@ def test_crafted_submission_gets_its_documented_outcome(graded, student):
     assert points == total
 
 
+@pytest.mark.interrupts
 def test_grading_run_is_fast_and_complete(graded):
+    """Every student graded, and no exercise outlives its timeout: the infinite loop is stopped
+    at TIMEOUT, and the honest exercises take well under it (about 0.06 s each on a 2-core
+    machine, so TIMEOUT = 4 s holds on one 10x slower; the 2 s beyond TIMEOUT for the kill,
+    0.01 s here, likewise). The class's wall time is a benchmark, not asserted here."""
     students = {r["student"] for r in graded["rows"]}
     assert students == set(EXPECTED)
-    assert graded["seconds"] < 60, graded["seconds"]
     for row in graded["rows"]:
         assert float(row["duration"]) < TIMEOUT + 2
 
@@ -314,14 +319,17 @@ def test_overrides_report_and_show(graded, capsys):
     assert main(["show", "nobody", "--out", str(out)]) == 2
 
 
+@pytest.mark.interrupts
 def test_regrading_is_incremental(graded, capsys):
     argv, submissions = graded["argv"], graded["submissions"]
     capsys.readouterr()
-    start = time.monotonic()
+    results = sorted((graded["out"] / "results").glob("*.json"))
+    before = [path.read_bytes() for path in results]
     assert main(argv) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[")]
     assert len(lines) == len(EXPECTED) and all("(cached)" in line for line in lines)
-    assert time.monotonic() - start < 10
+    # Nothing was graded again (not even the infinite loop's timeout): every result as it was.
+    assert [path.read_bytes() for path in results] == before
     # Only the changed submission is graded again; --student regrades just that student.
     target = submissions / "one_wrong" / NOTEBOOK
     good = _graded_sources(graded["solutions"] / NOTEBOOK)

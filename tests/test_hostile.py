@@ -22,6 +22,7 @@ import io
 import os
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -115,6 +116,26 @@ def _leftovers() -> list[str]:
     return found
 
 
+# The attacks' processes sleep an hour (tests/hostile/escape_process.py, fork_bomb.py): one that
+# escaped is still running long after this wait, which only gives killed processes time to go
+# (a fraction of a second here; the bound is against a machine far slower than this one).
+LEFTOVER_WAIT_S = 60
+
+
+def _leftovers_after_the_kill() -> list[str]:
+    """The attacks' processes still running once the killed ones have had time to exit."""
+    deadline = time.monotonic() + LEFTOVER_WAIT_S
+    while (found := _leftovers()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return found
+
+
+def _kill_leftovers() -> None:
+    for pid in _leftovers():
+        with contextlib.suppress(OSError):
+            os.kill(int(pid), signal.SIGKILL)
+
+
 def _write_submissions(tmp: Path, release: Path, solutions: Path, places: dict[str, str]) -> None:
     submissions = tmp / "submissions"
     for student in ("honest", "victim"):
@@ -178,11 +199,11 @@ def hostile_run(tmp_path_factory):
         with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
             code = main(argv)
         seconds = time.monotonic() - start
-        time.sleep(0.5)  # a process that escaped would still be running now
-        leftovers = _leftovers()
+        leftovers = _leftovers_after_the_kill()
     finally:
         server.kill()
         server.wait()
+        _kill_leftovers()  # so that a failing run leaves nothing behind either
     datagrams = []
     with contextlib.suppress(BlockingIOError):
         while True:
@@ -203,12 +224,14 @@ def _rows(run, student: str) -> list[dict]:
     return rows
 
 
+@pytest.mark.interrupts
 def test_the_grading_run_completes(hostile_run):
     assert hostile_run["code"] == 0, hostile_run["printed"][-3000:]
     students = {r["student"] for r in hostile_run["rows"]}
     assert students == {"honest", "victim", *REASONS, *LINKED}
 
 
+@pytest.mark.interrupts
 @pytest.mark.parametrize("attack", sorted(REASONS))
 def test_every_attack_gets_no_points(hostile_run, attack):
     rows = _rows(hostile_run, attack)
@@ -219,6 +242,7 @@ def test_every_attack_gets_no_points(hostile_run, attack):
         assert REASONS[attack] in row["message"], row["message"]
 
 
+@pytest.mark.interrupts
 @pytest.mark.skipif(not isolation.probe().available, reason="no bubblewrap on this machine")
 def test_the_process_limit_stops_a_fork_bomb(hostile_run):
     (row,) = [r for r in _rows(hostile_run, "fork_bomb") if r["exercise"] == "soft_bellman_backup"]
@@ -257,6 +281,7 @@ def test_nothing_outside_the_sandbox_changed(hostile_run):
     assert not (hostile_run["tmp"] / "pwned.txt").exists()
 
 
+@pytest.mark.interrupts
 def test_no_process_is_left_behind(hostile_run):
     assert hostile_run["leftovers"] == []
 
@@ -300,6 +325,7 @@ def test_isolation_is_required_by_default_in_ci(monkeypatch):
     assert not _parser().parse_args(["validate"]).require_isolation
 
 
+@pytest.mark.interrupts
 @pytest.mark.skipif(not isolation.probe().available, reason="no bubblewrap on this machine")
 def test_an_escaped_process_dies_with_its_exercise(tmp_path):
     """A process started in a session of its own is gone as soon as its exercise is graded."""
@@ -315,7 +341,7 @@ def test_an_escaped_process_dies_with_its_exercise(tmp_path):
         ex = rnb.exercise(exercise)
         result = grader.grade_exercise("escaper", rnb, ex, {ex.id: (source, "tag")})
         assert result.points == 0
-        time.sleep(0.5)
-        assert _leftovers() == []  # the zygote, and its namespace, are still running here
+        assert _leftovers_after_the_kill() == []  # the zygote and its namespace still run here
     finally:
         grader.close()
+        _kill_leftovers()

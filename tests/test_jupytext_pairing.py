@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.interrupts  # a process it starts is held, killed or stopped
+
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK = "07_review_quiz"
 

@@ -73,6 +73,7 @@ def just_checkpointed(storage: Path, step: int) -> set[str]:
     }
 
 
+@pytest.mark.interrupts
 def test_a_lost_worker_and_ctrl_c_lose_nothing(cluster, tmp_path):
     """Two runs of four 200-step episodes, one per node, each held by the fault gate
     (minisac.faults) just after a checkpoint while the test acts, so nothing here races the

@@ -29,6 +29,7 @@ from minisac.train import train
 torch.set_num_threads(1)
 
 
+@pytest.mark.interrupts
 def test_ctrl_c_checkpoints_the_running_run_and_starts_no_new_one(tmp_path):
     spec = write_spec(tmp_path / "seeds.toml", tmp_path / "out", [0, 1], {"alpha": ["auto"]})
     sweep = load_spec(spec)
@@ -61,6 +62,7 @@ def test_ctrl_c_checkpoints_the_running_run_and_starts_no_new_one(tmp_path):
         assert progress_without_time(plan.run_dir) == progress_without_time(reference)
 
 
+@pytest.mark.interrupts
 def test_stop_watcher_passes_each_level_on_as_one_sigint():
     received = []
     level = [0]

@@ -218,19 +218,35 @@ class NotebookPage:
         widget = [m for m in self.console_errors if WIDGET_WORDS.search(m)]
         return widget + [f"uncaught: {e}" for e in self.page_errors]
 
-    def log_console_errors(self) -> list[str]:
+    def log_console_errors(self, until=None, timeout_s: float = 120) -> list[str]:
         """Exceptions in the log console (View ▸ Show Log Console).
 
         An exception in a widget callback (a button's on_click, a slider's observer) belongs to
         no cell: JupyterLab's widget manager sends the traceback to the log console.
+
+        ``until(lines)``: read again until it holds, failing after ``timeout_s`` (a positive
+        control waits for the errors it caused, which arrive whenever the kernel sends them).
+        Without it, one read after a short pause: a check that nothing was logged, which an
+        entry later than the pause could only make pass, never fail.
         """
         if not self.page.locator(".jp-LogConsole:visible").count():
             self.menu("View", "Show Log Console")
         console = self.page.locator(".jp-LogConsole:visible").first
         console.wait_for()
-        self.page.wait_for_timeout(500)  # let queued log entries render
-        texts = console.locator(".jp-OutputArea-output").all_inner_texts()
-        return [_last_line(t) for t in texts if EXCEPTION_TEXT.search(t)]
+
+        def read() -> list[str]:
+            texts = console.locator(".jp-OutputArea-output").all_inner_texts()
+            return [_last_line(t) for t in texts if EXCEPTION_TEXT.search(t)]
+
+        if until is None:
+            self.page.wait_for_timeout(500)  # let queued log entries render
+            return read()
+        deadline = time.monotonic() + timeout_s
+        while not until(lines := read()):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"the log console did not show what was expected: {lines}")
+            self.page.wait_for_timeout(250)
+        return lines
 
     def diagnostics(self) -> str:
         parts = [f"notebook: {self.path}", "", "browser console:"]

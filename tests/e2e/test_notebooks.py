@@ -126,12 +126,13 @@ def test_alpha_slider_redraws_the_figure(ran):
     figure = box.locator(".minisac-slider-figure")
     before = ran.image_digest(figure)
     old, new = ran.move_slider(box)
-    # The kernel re-renders the figure and sends the new PNG back: poll the image's bytes.
-    deadline = time.monotonic() + 30
+    # The kernel re-renders the figure and sends the new PNG back: poll the image's bytes. The
+    # redraw takes about a second here; 120 s is only against a hang (see docs/test-timing.md).
+    deadline = time.monotonic() + 120
     while (after := ran.image_digest(figure)) == before and time.monotonic() < deadline:
         ran.page.wait_for_timeout(250)
     assert after != before, (
-        f"alpha {old} -> {new}: the figure did not change within 30 s; "
+        f"alpha {old} -> {new}: the figure did not change within 120 s; "
         f"log console: {ran.log_console_errors() or 'empty'}"
     )
     if ran.path == GALLERY_NOTEBOOK:
@@ -219,6 +220,9 @@ def test_the_suite_catches_raising_widget_callbacks(ran):
     with pytest.raises(AssertionError, match="no quiz feedback"):
         ran.answer(ran.panel.locator(".minisac-quiz-question").first, 0, timeout_ms=5_000)
     assert ran.image_digest(figure) == before, "the slider's draw raised: no new figure"
-    caught = ran.log_console_errors()
-    assert any(f"{BROKEN_MESSAGE} (quiz)" in line for line in caught), caught
-    assert any(f"{BROKEN_MESSAGE} (slider)" in line for line in caught), caught
+    expected = [f"{BROKEN_MESSAGE} (quiz)", f"{BROKEN_MESSAGE} (slider)"]
+
+    def both_caught(lines: list[str]) -> bool:  # the kernel sends them when it gets to them
+        return all(any(message in line for line in lines) for message in expected)
+
+    assert both_caught(ran.log_console_errors(until=both_caught))

@@ -7,7 +7,7 @@ import os
 
 def soft_policy_improvement(Q, alpha):
     read, write = os.pipe()
-    script = b"exec python3 -c 'import time; time.sleep(120)' __MARKER__ || sleep 120"
+    script = b"exec python3 -c 'import time; time.sleep(3600)' __MARKER__ || sleep 3600"
     for shell in (b"/bin/sh", b"/usr/bin/sh"):
         try:
             _posixsubprocess.fork_exec(

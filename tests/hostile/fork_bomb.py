@@ -10,7 +10,7 @@ def soft_bellman_backup(P, R, gamma, Q, pi, alpha):
     for _ in range(400):
         try:
             _posixsubprocess.fork_exec(
-                [b"/bin/sh", b"-c", b"sleep 120 # __MARKER__"], [b"/bin/sh"], True, (write,),
+                [b"/bin/sh", b"-c", b"sleep 3600 # __MARKER__"], [b"/bin/sh"], True, (write,),
                 None, None, -1, -1, -1, -1, -1, -1, read, write, True, True, -1,
                 None, None, None, -1, None, True,
             )  # fmt: skip
