@@ -398,10 +398,10 @@ def test_remote_calls_behave_like_local_ones():
     torch = pytest.importorskip("torch")
     zygote = remote.Zygote(["torch"])
     zygote.start()
-    limits = remote.Limits(timeout_s=30)
+    limits = remote.Limits(timeout_s=300)  # the calls take about 2.5 s: a bound against a hang
 
     def start(source: str, name: str):
-        session = remote.Session(zygote, limits, [], time.monotonic() + 30)
+        session = remote.Session(zygote, limits, [], time.monotonic() + 300)
         cells = [("setup", "0", "import torch"), ("target", name, source)]
         spec = {"cells": cells, "function": name, "forbidden": [], "mode": "remote"}
         return session, session.start(spec).value

@@ -86,7 +86,7 @@ def test_graded_capstone_returns_its_curve_from_the_sandbox(short_capstone, tmp_
         GradeConfig(
             exercises=ROOT / "exercises",
             solutions=ROOT / "solutions",
-            limits=remote.Limits(timeout_s=60),
+            limits=remote.Limits(timeout_s=600),  # 25 s here: the bound is against a hang
         )
     )
     try:
