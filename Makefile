@@ -8,14 +8,21 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: course test setup browser lint exercises notebooks portability gallery clean
 
-$(STAMP): environment.lock pyproject.toml
-	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "minisac needs Python 3.11, found " + sys.version' \
-	  || { echo "Python 3.11 is required: set PYTHON=/path/to/python3.11"; exit 1; }
+JUPYTER_CONFIG := tools/jupyter/lab_overrides.json tools/jupyter/minisac_server_config.json
+
+$(STAMP): Makefile environment.lock pyproject.toml tools/check_python.py $(JUPYTER_CONFIG)
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "$(PYTHON) not found: minisac needs Python 3.11 (3.11.2 or later). Install it (Debian/Ubuntu: apt install python3.11 python3.11-venv; or pyenv install 3.11) or set PYTHON=/path/to/python3.11"; exit 1; }
+	@$(PYTHON) tools/check_python.py
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=23.2"
 	$(BIN)/python -m pip install --quiet -r environment.lock
 	$(BIN)/python -m pip install --quiet --no-deps -e .
-	$(BIN)/python -m ipykernel install --user --name minisac --display-name "Python (minisac)"
+# The kernel spec goes into the venv (--sys-prefix), so each clone has its own.
+	$(BIN)/python -m ipykernel install --sys-prefix --name minisac --display-name "Python (minisac)"
+# JupyterLab settings shipped with the venv: no "fetch Jupyter news?" prompt (the course runs
+# offline), and the notebooks' jupytext .py pairs hidden from the file browser.
+	install -D -m 644 tools/jupyter/lab_overrides.json $(VENV)/share/jupyter/lab/settings/overrides.d/minisac.json
+	install -D -m 644 tools/jupyter/minisac_server_config.json $(VENV)/etc/jupyter/jupyter_server_config.json
 	touch $(STAMP)
 
 # The browser tests (tests/e2e) drive Debian's Chromium; without it they are skipped with a
@@ -26,8 +33,11 @@ browser:
 
 setup: $(STAMP)
 
+# JupyterLab refuses to start as root without --allow-root (containers and lab images run as root).
+ALLOW_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
+
 course: setup
-	MUJOCO_GL=egl $(BIN)/jupyter lab notebooks/00_setup_check.ipynb
+	MUJOCO_GL=egl $(BIN)/jupyter lab $(ALLOW_ROOT) notebooks/00_setup_check.ipynb
 
 test: setup
 	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/

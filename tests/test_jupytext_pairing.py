@@ -82,3 +82,36 @@ def test_a_sentence_saved_in_jupyterlab_lands_in_the_py_source(server):
     assert f"# {sentence}" in source, "the paired .py was not rewritten with the edit"
     saved = json.loads((course / f"{NOTEBOOK}.ipynb").read_text(encoding="utf-8"))
     assert [c.get("id") for c in saved["cells"]] == [c.get("id") for c in cells], "cell ids changed"
+
+
+def test_the_file_browser_lists_the_notebook_and_hides_its_py_pair(server):
+    """`make setup` ships a server config (tools/jupyter/) that hides the jupytext sources,
+    so a student opens the .ipynb and cannot work in its .py by mistake."""
+    base, token, course = server
+    listed = {entry["name"] for entry in request(f"{base}/api/contents/", token)["content"]}
+    assert f"{NOTEBOOK}.ipynb" in listed
+    assert (course / f"{NOTEBOOK}.py").exists()
+    assert f"{NOTEBOOK}.py" not in listed, f"the file browser lists the pair: {sorted(listed)}"
+
+
+def test_jupyterlab_never_asks_to_fetch_news(server):
+    """The settings overrides `make setup` writes into the venv answer the news prompt."""
+    base, token, _ = server
+    plugin = "@jupyterlab/apputils-extension:notification"
+    defaults = request(f"{base}/lab/api/settings/{plugin}", token)["schema"]["properties"]
+    assert defaults["fetchNews"]["default"] == "false"  # "Never"
+    assert defaults["checkForUpdates"]["default"] is False
+
+
+def test_the_kernel_specs_are_the_clones_own():
+    """The notebooks' kernel (python3) and the course's "Python (minisac)" both resolve to this
+    clone's venv, never to a spec in the home folder that another clone installed."""
+    from jupyter_client.kernelspec import KernelSpecManager
+    from jupyter_client.manager import KernelManager
+
+    notebook = json.loads((ROOT / "notebooks" / f"{NOTEBOOK}.ipynb").read_text(encoding="utf-8"))
+    for name in (notebook["metadata"]["kernelspec"]["name"], "minisac"):
+        command = KernelManager(kernel_name=name).format_kernel_cmd()  # what Jupyter would run
+        assert command[0] == sys.executable, (name, command)
+    resource_dir = Path(KernelSpecManager().get_kernel_spec("minisac").resource_dir).resolve()
+    assert resource_dir.is_relative_to(Path(sys.prefix).resolve()), resource_dir
