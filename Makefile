@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed
 JUPYTER_CONFIG := tools/jupyter/lab_overrides.json tools/jupyter/minisac_server_config.json
 
 $(STAMP): Makefile environment.lock pyproject.toml tools/check_python.py $(JUPYTER_CONFIG)
-	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "$(PYTHON) not found: minisac needs Python 3.11 (3.11.2 or later). Install it (Debian/Ubuntu: apt install python3.11 python3.11-venv; or pyenv install 3.11) or set PYTHON=/path/to/python3.11"; exit 1; }
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "$(PYTHON) not found: minisac needs Python 3.11 (any 3.11.x). Install it (Debian/Ubuntu: apt install python3.11 python3.11-venv; or pyenv install 3.11) or set PYTHON=/path/to/python3.11"; exit 1; }
 	@$(PYTHON) tools/check_python.py
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=23.2"

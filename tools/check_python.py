@@ -1,24 +1,32 @@
 """Refuse, before anything is installed, a Python that cannot install environment.lock.
 
 Run by ``make setup`` with the interpreter it is about to use (``$(PYTHON)``). The lock is
-compiled for CPython 3.11; its strictest pin sets the oldest 3.11 release it installs on, so a
-Python outside that range would otherwise fail deep inside pip with "No matching
-distribution", which names a package, not the Python version.
+compiled for CPython 3.11 (any 3.11.x), so another Python would otherwise fail deep inside pip
+with "No matching distribution", which names a package, not the Python version.
 """
 
 import sys
 
-OLDEST = (3, 11, 2)  # Debian 12's python3.11; every pin of environment.lock installs on it
+# Every pin of environment.lock installs from 3.11.0 on (Debian 12's python3.11 is 3.11.2):
+# soupsieve is held at 3.0, the last release before 3.0.2 raised its Requires-Python to
+# >=3.11.5; checked with `pip install --dry-run --no-deps --ignore-installed --python-version
+# 3.11.0 --target DIR -r environment.lock`.
+OLDEST = (3, 11, 0)
 SERIES = (3, 11)  # environment.lock is compiled for this minor version only
 
 
+def supported(version: "tuple[int, int, int]") -> bool:  # a string: runs on old Pythons too
+    """Whether CPython ``version`` (major, minor, micro) installs environment.lock."""
+    return version[:2] == SERIES and version >= OLDEST
+
+
 def main() -> int:
-    found = sys.version_info[:3]
-    if found[:2] == SERIES and found >= OLDEST:
+    found = tuple(sys.version_info[:3])
+    if supported(found):
         return 0
-    wanted = ".".join(map(str, OLDEST))
     print(
-        f"minisac needs CPython {SERIES[0]}.{SERIES[1]}.x, at least {wanted}; "
+        f"minisac needs CPython {SERIES[0]}.{SERIES[1]} (any {SERIES[0]}.{SERIES[1]}.x, "
+        f"environment.lock is compiled for it); "
         f"{sys.executable} is {'.'.join(map(str, found))}.\n"
         f"Install one (Debian/Ubuntu: apt install python3.11 python3.11-venv; "
         f"or pyenv install 3.11; or https://www.python.org/downloads/) and run\n"
