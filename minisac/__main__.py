@@ -7,7 +7,9 @@ verb, write those two functions and call :func:`register` (see ``train`` and ``e
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
 from collections.abc import Callable
 
@@ -165,11 +167,30 @@ def config_from_args(args: argparse.Namespace):
     )
 
 
+@contextlib.contextmanager
+def sigterm_as_ctrl_c():
+    """While training, SIGTERM (``kill``, ``docker stop``, a batch system's time limit) does what
+    the first Ctrl-C does: the run stops at the end of its episode with a checkpoint. The
+    handler raises SIGINT, so that train's own SIGINT handler decides what happens."""
+
+    def forward(signum, frame) -> None:
+        signal.raise_signal(signal.SIGINT)
+
+    previous = signal.signal(signal.SIGTERM, forward)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_train(args: argparse.Namespace) -> int:
     from minisac.train import train
 
     config = config_from_args(args)
-    result = train(config, resume=args.resume, command=["python", "-m", "minisac", *sys.argv[1:]])
+    with sigterm_as_ctrl_c():
+        result = train(
+            config, resume=args.resume, command=["python", "-m", "minisac", *sys.argv[1:]]
+        )
     print(
         json.dumps(
             {k: result[k] for k in ("run_dir", "status", "step")}
@@ -217,8 +238,43 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------------------------
+# plot
+# ----------------------------------------------------------------------------------------------
+def add_plot_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", help="a run folder written by `minisac train`")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="image file to write, e.g. run.png or run.pdf (default: RUN_DIR/plot.png)",
+    )
+    p.add_argument(
+        "--smoothing", type=_positive_int, default=10, help="episodes per moving average"
+    )
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    """Draw a run with :func:`minisac.plots.plot_run` into an image file (no window)."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")  # a file, never a window: works over ssh and in containers
+    from minisac.plots import plot_run
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "progress.csv").exists():
+        raise ValueError(f"{run_dir} is not a run folder (no progress.csv); train one first.")
+    out = Path(args.out) if args.out is not None else run_dir / "plot.png"
+    figure = plot_run(run_dir, smoothing=args.smoothing)
+    figure.savefig(out, dpi=100, bbox_inches="tight")
+    print(f"wrote {out}")
+    return 0
+
+
 register("train", add_train_arguments, run_train, "train SAC and write a run folder")
 register("evaluate", add_evaluate_arguments, run_evaluate, "evaluate a run folder")
+register("plot", add_plot_arguments, run_plot, "plot a run folder's curves into an image")
 
 
 # ----------------------------------------------------------------------------------------------

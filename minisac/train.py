@@ -423,14 +423,61 @@ def _build_run(config: TrainConfig) -> _Run:
 # ----------------------------------------------------------------------------------------------
 # Training: start or restore
 # ----------------------------------------------------------------------------------------------
-def _check_run_folder(run_dir: Path, resume: bool) -> None:
-    """Refuse to resume without a checkpoint, or to start over an existing run."""
+def _check_run_folder(run_dir: Path, resume: bool) -> bool:
+    """Refuse to start over an existing run, or to resume without a run; returns whether the
+    folder holds a run that stopped before its first checkpoint and so starts over.
+
+    Such a run (killed before ``checkpoint_every`` steps) has nothing to resume from: with or
+    without ``resume`` it starts again from step 0, and a warning says so.
+    """
     ckpt_path = run_dir / CHECKPOINT
-    if resume and not ckpt_path.exists():
+    if ckpt_path.exists():
+        if not resume:
+            raise ValueError(
+                f"{run_dir} already holds a run; pass --resume to continue it or choose a new "
+                f"--out."
+            )
+        return False
+    if (run_dir / "progress.csv").exists():
+        if (run_dir / "checkpoint_nonfinite.pt").exists():
+            raise ValueError(
+                f"{run_dir} holds a run stopped by a non-finite loss (nonfinite.json); choose "
+                f"a new --out, or delete the folder to start this run again."
+            )
+        warnings.warn(
+            f"{run_dir} holds a run that stopped before its first checkpoint (no {CHECKPOINT}), "
+            f"so there is nothing to resume: starting it again from step 0 (its progress.csv, "
+            f"eval.csv and config.json are replaced).",
+            stacklevel=4,  # the caller of train()
+        )
+        return True
+    if resume:
         raise ValueError(f"--resume: {ckpt_path} does not exist; start the run without --resume.")
-    if not resume and (run_dir / "progress.csv").exists():
-        raise ValueError(
-            f"{run_dir} already holds a run; pass --resume to continue it or choose a new --out."
+    return False
+
+
+def _clear_logs(run_dir: Path) -> None:
+    """Remove the logs of a run that never reached a checkpoint, so that it starts over."""
+    for name in ("progress.csv", "eval.csv", "config.json"):
+        (run_dir / name).unlink(missing_ok=True)
+
+
+def _warn_if_no_update(config: TrainConfig) -> None:
+    """A run whose warm-up fills all its steps never trains the agent: say so, and how.
+
+    The first update comes at the first step with ``step >= learning_starts`` and a full batch
+    in the buffer (see :func:`_learn`), so such a run makes at most ``updates_per_step``.
+    """
+    sac = config.sac
+    if config.steps <= sac.learning_starts:
+        first = max(sac.learning_starts, sac.batch_size, 1)
+        updates = max(0, config.steps - first + 1) * sac.updates_per_step
+        suggestion = min(1000, config.steps // 2)
+        warnings.warn(
+            f"--steps {config.steps} <= --learning-starts {sac.learning_starts}: the run is all "
+            f"random warm-up and makes {updates} updates, so the agent learns nothing. Pass a "
+            f"smaller --learning-starts (e.g. --learning-starts {suggestion}) or more --steps.",
+            stacklevel=4,  # the caller of train()
         )
 
 
@@ -490,7 +537,10 @@ def _open_run(config: TrainConfig, resume: bool, command: list[str] | None) -> _
         raise ValueError("config.out must name the run folder.")
     torch.set_num_threads(config.torch_threads)
     run_dir = Path(config.out)
-    _check_run_folder(run_dir, resume)
+    if _check_run_folder(run_dir, resume):
+        _clear_logs(run_dir)
+        resume = False
+    _warn_if_no_update(config)
     run_dir.mkdir(parents=True, exist_ok=True)
     run = _build_run(config)
     if resume:
