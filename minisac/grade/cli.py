@@ -25,13 +25,25 @@ from minisac.grade.validate import validate
 
 __all__ = ["main"]
 
-DEFAULT_OUT = Path(".grade")
+DEFAULT_OUT = Path("grades")  # grade writes here, report and show read here
+
+
+class _ShowDefaults(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` gives every option's default: argparse's "(default: …)" where the help text
+    does not say it already, and nothing for options whose absence is the default."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        unset = action.default is None or action.default is False or action.default == []
+        if unset or "default" in (action.help or ""):
+            return action.help or ""
+        return super()._get_help_string(action)
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m minisac.grade",
         description="Build, validate and grade the minisac exercises (see the instructor guide).",
+        formatter_class=_ShowDefaults,
     )
     verbs = parser.add_subparsers(dest="verb", required=True)
 
@@ -51,14 +63,16 @@ def _parser() -> argparse.ArgumentParser:
             "--memory-mb", type=int, default=3072, help="address-space limit per exercise"
         )
         p.add_argument(
-            "--hidden-tests", type=Path, help="folder of hidden tests (never in the release)"
+            "--hidden-tests",
+            type=Path,
+            help="folder of hidden tests (never in the release; default: none)",
         )
         p.add_argument(
             "--allow-read",
             type=Path,
             action="append",
             default=[],
-            help="extra folder the sandbox may read",
+            help="extra folder the sandbox may read (repeatable; default: none)",
         )
         p.add_argument(
             "--no-landlock", action="store_true", help="do not use Landlock (debugging only)"
@@ -75,11 +89,16 @@ def _parser() -> argparse.ArgumentParser:
             help="do not use bubblewrap even where it works (debugging only)",
         )
 
-    build = verbs.add_parser("build", help="solutions/ -> exercises/ (the released stubs)")
+    build = verbs.add_parser(
+        "build",
+        formatter_class=_ShowDefaults,
+        help="solutions/ -> exercises/ (the released stubs)",
+    )
     release_options(build)
 
     check = verbs.add_parser(
         "validate",
+        formatter_class=_ShowDefaults,
         help="every check passes on its solution and fails on its stub and on the broken "
         "solutions in solutions/broken/",
     )
@@ -88,9 +107,20 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument(
         "--seeds", type=int, default=2, help="seeds per solution: 0, then random ones"
     )
+    check.add_argument(
+        "--sheet",
+        help="validate only this exercise sheet, e.g. 00_soft_backups (default: every sheet)",
+    )
+    check.add_argument(
+        "--exercise",
+        help="validate only this exercise (an id, or sheet/id), with its broken solutions "
+        "(default: every exercise)",
+    )
 
     grade = verbs.add_parser(
-        "grade", help="grade a folder with one sub-folder or notebook per student"
+        "grade",
+        formatter_class=_ShowDefaults,
+        help="grade a folder with one sub-folder or notebook per student",
     )
     grade.add_argument("submissions", type=Path, help="one sub-folder or .ipynb file per student")
     release_options(grade)
@@ -99,22 +129,42 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=DEFAULT_OUT, help="where results, CSVs and feedback go"
     )
     grade.add_argument("--jobs", type=int, default=1, help="students graded in parallel")
-    grade.add_argument("--student", action="append", help="regrade only this student (repeatable)")
-    grade.add_argument("--overrides", type=Path, help="CSV of manual grades, merged last")
+    grade.add_argument(
+        "--student",
+        action="append",
+        help="regrade only this student (repeatable; default: grade the students not cached)",
+    )
+    grade.add_argument(
+        "--overrides", type=Path, help="CSV of manual grades, merged last (default: none)"
+    )
     grade.add_argument(
         "--seed", type=int, help="the run's seed (default: random, recorded in run.json)"
     )
     grade.add_argument("--force", action="store_true", help="ignore cached results")
 
-    report = verbs.add_parser("report", help="rewrite the CSVs and feedback pages from the results")
-    report.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    report.add_argument("--exercises", type=Path, default=ROOT / "exercises")
-    report.add_argument("--overrides", type=Path, help="default: the one the last grade run used")
+    report = verbs.add_parser(
+        "report",
+        formatter_class=_ShowDefaults,
+        help="rewrite the CSVs and feedback pages from the results",
+    )
+    report.add_argument("--out", type=Path, default=DEFAULT_OUT, help="grade's --out")
+    report.add_argument(
+        "--exercises", type=Path, default=ROOT / "exercises", help="released notebooks"
+    )
+    report.add_argument(
+        "--overrides",
+        type=Path,
+        help="CSV of manual grades (default: the one the last grade or report run used)",
+    )
 
-    show = verbs.add_parser("show", help="why a student lost points")
-    show.add_argument("student")
-    show.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    show.add_argument("--overrides", type=Path, help="default: the one the last grade run used")
+    show = verbs.add_parser("show", formatter_class=_ShowDefaults, help="why a student lost points")
+    show.add_argument("student", help="a student's name, as grade printed it")
+    show.add_argument("--out", type=Path, default=DEFAULT_OUT, help="grade's --out")
+    show.add_argument(
+        "--overrides",
+        type=Path,
+        help="CSV of manual grades (default: the one the last grade or report run used)",
+    )
     return parser
 
 
@@ -137,6 +187,29 @@ def _hidden(args) -> Path | None:
     minisac_dir = Path(__file__).resolve().parent.parent
     hidden_mod.check_location(args.hidden_tests, [minisac_dir, args.exercises])
     return args.hidden_tests.resolve()
+
+
+def _check_overrides(path: Path | None) -> None:
+    """Read an overrides CSV before anything is graded, so that a wrong path or column stops
+    the run at once (its rows are matched to results only after grading)."""
+    if path is None:
+        return
+    if not path.is_file():
+        raise ValueError(
+            f"--overrides {path} does not exist; write it after grading (columns student, "
+            f"exercise, points) and pass it to `report`, or leave --overrides out."
+        )
+    apply_overrides({}, path)  # the columns and every points value, with no student yet
+
+
+def _remember_overrides(out: Path, overrides: Path | None) -> dict:
+    """Record in run.json the overrides file grade or report used, for later report and show
+    runs without --overrides; returns run.json's contents."""
+    meta_path = out / "run.json"
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    meta["overrides"] = str(overrides.resolve()) if overrides else None
+    meta_path.write_text(json.dumps(meta, indent=1), encoding="utf-8")
+    return meta
 
 
 def _overrides(args, out: Path) -> Path | None:
@@ -179,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
                 seeds=args.seeds,
                 limits=_limits(args),
                 hidden_tests=_hidden(args),
+                sheet=args.sheet,
+                exercise=args.exercise,
             )
             if problems:
                 print(f"\n{len(problems)} problem(s):\n  " + "\n  ".join(problems), file=sys.stderr)
@@ -187,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.verb == "grade":
             start = time.monotonic()
+            _check_overrides(args.overrides)
             config = GradeConfig(
                 exercises=args.exercises,
                 solutions=args.solutions if args.solutions.is_dir() else None,
@@ -202,15 +278,19 @@ def main(argv: list[str] | None = None) -> int:
                 students=args.student,
                 force=args.force,
             )
-            meta_path = args.out / "run.json"
-            meta = json.loads(meta_path.read_text(encoding="utf-8"))
-            meta["overrides"] = str(args.overrides.resolve()) if args.overrides else None
-            meta_path.write_text(json.dumps(meta, indent=1), encoding="utf-8")
+            meta = _remember_overrides(args.out, args.overrides)
             code = _report(args.out, args.exercises, args.overrides)
-            print(f"graded in {time.monotonic() - start:.1f} s (seed {meta['seed']})")
+            cached = sorted(s for s, seed in meta.get("seeds", {}).items() if seed != meta["seed"])
+            keep = f"; {len(cached)} cached, with their own seeds in run.json" if cached else ""
+            print(f"graded in {time.monotonic() - start:.1f} s (seed {meta['seed']}{keep})")
             return code
         if args.verb == "report":
-            return _report(args.out, args.exercises, _overrides(args, args.out))
+            overrides = _overrides(args, args.out)
+            _check_overrides(overrides)
+            code = _report(args.out, args.exercises, overrides)
+            if args.overrides is not None:
+                _remember_overrides(args.out, args.overrides)
+            return code
         if args.verb == "show":
             results, warnings = apply_overrides(load_results(args.out), _overrides(args, args.out))
             if args.student not in results:

@@ -594,6 +594,7 @@ def grade_all(
         if unknown:
             raise KeyError(f"no submission for {', '.join(unknown)} in {submissions}")
     results: dict[str, list[Result]] = {}
+    graded_with: dict[str, int | None] = {}  # each student's seed: a cached one keeps its own
     todo: list[tuple[str, list[Path], str]] = []
     total = len(everyone)
     done = 0
@@ -606,6 +607,7 @@ def grade_all(
                 cached = json.loads(cache.read_text(encoding="utf-8"))
                 if cached.get("key") == key and cached.get("student") == name:
                     results[name] = [Result(**row) for row in cached["rows"]]
+                    graded_with[name] = cached.get("seed")
                     done += 1
                     rows = results[name]
                     print_(f"[{done}/{total}] {name}: {_points(rows)} (cached)")
@@ -619,6 +621,7 @@ def grade_all(
     def record(name: str, rows: list[Result], key: str, seconds: float) -> None:
         nonlocal done
         results[name] = rows
+        graded_with[name] = seed
         payload = {
             "student": name,
             "key": key,
@@ -654,7 +657,12 @@ def grade_all(
             for future in as_completed(futures):
                 name, rows, seconds = future.result()
                 record(name, rows, keys[name], seconds)
-    meta = {"seed": seed, "students": sorted(everyone), "submissions": str(submissions)}
+    meta = {
+        "seed": seed,  # this run's: the students it graded; "seeds" has every student's
+        "seeds": {name: graded_with[name] for name in sorted(graded_with)},
+        "students": sorted(everyone),
+        "submissions": str(submissions),
+    }
     (out / "run.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
     return {name: results[name] for name in everyone if name in results}
 

@@ -13,6 +13,10 @@ and the exercise it names must fail with the message it names.
 
 Also reported: a stale ``exercises/``, exercises without points or check cell, checks that
 cannot be imported, and a solution that uses its own reference.
+
+``sheet`` and ``exercise`` (``validate --sheet NAME --exercise NAME``) narrow the run to one
+sheet, one exercise, or one exercise of one sheet (with that exercise's broken solutions);
+a name that matches nothing is refused, with the names there are, before anything is graded.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from pathlib import Path
 
 from minisac.exercises import build_all
 from minisac.grade import remote
-from minisac.grade.release import ReleasedNotebook, ReleaseError
+from minisac.grade.release import Exercise, ReleasedNotebook, ReleaseError
 from minisac.grade.runner import GradeConfig, Grader, sandbox_warnings
 from minisac.grade.submission import find_cells, read_notebook
 
@@ -91,17 +95,55 @@ def _broken_cells(solution_cells: dict, broken: BrokenSolution) -> tuple[dict, s
     return cells, None
 
 
+def select(
+    release: list[ReleasedNotebook], sheet: str | None = None, exercise: str | None = None
+) -> list[tuple[ReleasedNotebook, list[Exercise]]]:
+    """The sheets and exercises to validate: all, or those ``sheet`` and ``exercise`` name.
+
+    ``sheet`` is a released notebook's name, with or without ``.ipynb``
+    (``00_soft_backups``); ``exercise`` an exercise id (``critic_loss``, every sheet that has
+    it) or ``sheet/id``. Raises ValueError, listing what there is, when nothing matches.
+    """
+    if sheet is not None:
+        stem = sheet.removesuffix(".ipynb")
+        sheets = [rnb for rnb in release if rnb.stem == stem]
+        if not sheets:
+            raise ValueError(
+                f"--sheet {sheet}: no such exercise sheet; the sheets are "
+                + ", ".join(rnb.stem for rnb in release)
+            )
+        release = sheets
+    chosen = [(rnb, list(rnb.exercises)) for rnb in release]
+    if exercise is None:
+        return chosen
+    chosen = [
+        (rnb, [ex for ex in exercises if exercise in (ex.id, ex.key)]) for rnb, exercises in chosen
+    ]
+    chosen = [(rnb, exercises) for rnb, exercises in chosen if exercises]
+    if not chosen:
+        known = sorted({ex.key for rnb in release for ex in rnb.exercises})
+        where = f" in {sheet}" if sheet is not None else ""
+        raise ValueError(
+            f"--exercise {exercise}: no such exercise{where}; the exercises are " + ", ".join(known)
+        )
+    return chosen
+
+
 def _validate_broken(
     grader: Grader,
     rnb: ReleasedNotebook,
     solution_cells: dict,
     path: Path,
     progress: Callable[[str], None],
+    only: set[str] | None = None,
 ) -> list[str]:
-    """Grade each broken solution of ``rnb``; the problems (a broken one that is not caught)."""
+    """Grade each broken solution of ``rnb`` (only those that fail an exercise in ``only``,
+    when given); the problems (a broken one that is not caught)."""
     problems = []
     grader.fixed_seed = 0
     for broken in load_broken(path):
+        if only is not None and broken.fails not in only:
+            continue
         label = f"{rnb.stem}/{broken.fails} broken '{broken.name}'"
         try:
             ex = rnb.exercise(broken.fails)
@@ -140,8 +182,11 @@ def validate(
     limits: remote.Limits | None = None,
     hidden_tests: Path | None = None,
     progress: Callable[[str], None] = print,
+    sheet: str | None = None,
+    exercise: str | None = None,
 ) -> list[str]:
-    """Check the whole release. Returns the problems found (empty: all good)."""
+    """Check the release, or the sheet and exercise named (see :func:`select`). Returns the
+    problems found (empty: all good)."""
     problems: list[str] = []
     stale = build_all(Path(solutions), Path(exercises), check_only=True)
     if stale:
@@ -158,9 +203,14 @@ def validate(
     for warning in sandbox_warnings(config, []):
         progress(f"WARNING: {warning}")
     grader = Grader(config)
+    try:
+        chosen = select(grader.release, sheet, exercise)
+    except ValueError:
+        grader.close()
+        raise
     seed_list = [0] + [secrets.randbelow(2**31) for _ in range(max(seeds - 1, 0))]
     try:
-        for rnb in grader.release:
+        for rnb, exercises in chosen:
             solution = read_notebook(Path(solutions) / rnb.name)
             if solution.error:
                 problems.append(
@@ -169,7 +219,7 @@ def validate(
                 continue
             solution_cells = find_cells(solution, rnb)
             stub_cells = find_cells(read_notebook(rnb.path), rnb)
-            for ex in rnb.exercises:
+            for ex in exercises:
                 problems += [f"{ex.key}: {p}" for p in ex.problems]
                 bad = []
                 seeds_here = seed_list[: ex.seeds] if ex.seeds else seed_list
@@ -204,7 +254,10 @@ def validate(
                 problems += [f"{ex.key}: {b}" for b in bad]
             broken_path = Path(solutions) / BROKEN_DIR / f"{rnb.stem}.toml"
             if broken_path.exists():
-                problems += _validate_broken(grader, rnb, solution_cells, broken_path, progress)
+                only = None if exercise is None else {ex.id for ex in exercises}
+                problems += _validate_broken(
+                    grader, rnb, solution_cells, broken_path, progress, only
+                )
     finally:
         grader.close()
         grader.fixed_seed = None
