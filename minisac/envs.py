@@ -23,6 +23,8 @@ from gymnasium import spaces
 from minisac.buffer import GoalLayout
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# pygame (which renders Pendulum-v1) prints a greeting on import; evaluate prints one JSON line.
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 _registered = False
