@@ -59,8 +59,9 @@ def test_a_refusal_names_the_version_found_and_how_to_get_3_11():
     assert "PYTHON=/path/to/python3.11 make setup" in done.stderr
 
 
-def test_the_lock_pins_the_soupsieve_that_installs_on_3_11_2():
+def test_the_lock_pins_a_soupsieve_that_works_on_every_3_11():
+    """soupsieve 3.x needs Python >= 3.11.5 (3.0 was yanked for it: possessive quantifiers)."""
     lock = (ROOT / "environment.lock").read_text().splitlines()
     pin = next(line for line in lock if line.startswith("soupsieve=="))
-    version = tuple(int(part) for part in pin.split("==")[1].split("."))
-    assert version < (3, 0, 2), f"{pin} requires Python >= 3.11.5; pin soupsieve<3.0.2"
+    major = int(pin.split("==")[1].split(".")[0])
+    assert major < 3, f"{pin} requires Python >= 3.11.5; pin soupsieve<3"

@@ -8,9 +8,9 @@ with "No matching distribution", which names a package, not the Python version.
 import sys
 
 # Every pin of environment.lock installs from 3.11.0 on (Debian 12's python3.11 is 3.11.2):
-# soupsieve is held at 3.0, the last release before 3.0.2 raised its Requires-Python to
-# >=3.11.5; checked with `pip install --dry-run --no-deps --ignore-installed --python-version
-# 3.11.0 --target DIR -r environment.lock`.
+# soupsieve is held at 2.10 (pyproject.toml: soupsieve<3), as its 3.x releases need 3.11.5;
+# checked with `pip install --dry-run --no-deps --ignore-installed --python-version 3.11.0
+# --target DIR -r environment.lock`.
 OLDEST = (3, 11, 0)
 SERIES = (3, 11)  # environment.lock is compiled for this minor version only
 
