@@ -94,7 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1 or args.burners < 0:
         parser.error("--repeats must be >= 1 and --burners >= 0")
     runs: dict[str, list] = {"idle": [], "loaded": []}
-    started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    record = {
+        "command": " ".join(["tools/stress.py", *(sys.argv[1:] if argv is None else argv)]),
+        "started": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "burners": args.burners,
+        "load_note": args.load_note,
+    }
     for i in range(args.repeats):  # interleaved: idle, loaded, idle, loaded, ...
         for kind in ("idle", "loaded"):
             busy = burners(args.burners) if kind == "loaded" else []
@@ -105,18 +111,11 @@ def main(argv: list[str] | None = None) -> int:
                     process.kill()
                     process.wait()
             print(f"repeat {i + 1}/{args.repeats} {kind}: done", file=sys.stderr)
-    summary = {kind: summarise(results) for kind, results in runs.items()}
+            summary = {kind: summarise(results) for kind, results in runs.items()}
+            if args.out:  # after every run, so that a stopped stress run still reports
+                record["summary"] = summary
+                args.out.write_text(json.dumps(record, indent=2) + "\n")
     print(table(summary))
-    if args.out:
-        record = {
-            "command": " ".join([Path(sys.argv[0]).name, *(argv or sys.argv[1:])]),
-            "started": started,
-            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
-            "burners": args.burners,
-            "load_note": args.load_note,
-            "summary": summary,
-        }
-        args.out.write_text(json.dumps(record, indent=2) + "\n")
     all_passed = all(
         row["passed"] == row["runs"] for kind in summary.values() for row in kind.values()
     )
