@@ -83,6 +83,7 @@ def test_a_run_with_a_checkpoint_still_needs_resume(tmp_path):
         train(tiny(tmp_path / "r", steps=400))
 
 
+@pytest.mark.interrupts
 def test_sigterm_writes_a_checkpoint_like_the_first_ctrl_c(tmp_path):
     """checkpoint_every is past the steps the run gets to, so only the stop can have written
     the checkpoint; the test waits for two finished episodes, not for a time."""
