@@ -881,9 +881,11 @@ for n in (TARGET_STEPS, 1_000_000):
 # %% [markdown]
 # minisac stores each observation once (the next observation of a transition is the observation
 # of the following one) and in float32; a buffer that keeps `obs` and `next_obs` separately in
-# float64, as MuJoCo returns them, needs almost four times as much. With `--save-buffer` (the
-# shipped run uses it, so that a resumed run continues exactly) every checkpoint also writes the
-# buffer to disk, so the disk needs the same again. The HumanoidStandup student project in the
+# float64, as MuJoCo returns them, needs almost four times as much. With `--save-buffer` every
+# checkpoint also writes the buffer to disk, so that a resumed run can continue exactly, and the
+# disk needs the same again. (The shipped run was started with it, yet when it was resumed at
+# step 140 000 its directory held no saved buffer, as `resume_at_140000.log` records: it went on
+# with an empty buffer (see "Interruptions" in section 2) and does not continue exactly.) The HumanoidStandup student project in the
 # course's reference reading was killed by the operating system, most likely out of memory,
 # before it finished: size the buffer before you start a million-step run.
 

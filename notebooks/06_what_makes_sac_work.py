@@ -14,8 +14,11 @@
 #
 # **First, from the inside, on `Pendulum-v1`** (swing a pendulum up and hold it there: 3
 # observations $(\cos\theta, \sin\theta, \dot\theta)$, one torque in $[-2, 2]$, reward
-# $-(\theta^2 + 0.1\,\dot\theta^2 + 0.001\,u^2)$ per step, 200 steps per episode, so returns lie
-# between about $-1600$ and $0$). Four small sweeps, a grid of settings × 3 seeds each: 64 × 64
+# $-(\theta^2 + 0.1\,\dot\theta^2 + 0.001\,u^2)$ per step with $|\theta| \le \pi$,
+# $|\dot\theta| \le 8$ and $|u| \le 2$ (gymnasium 1.4.0, `envs/classic_control/pendulum.py`), so
+# a step costs at most $\pi^2 + 6.4 + 0.004 \approx 16.27$ and a 200-step return lies between
+# about −3255 and 0; every evaluation of the sweeps below stays well above that floor). Four
+# small sweeps, a grid of settings × 3 seeds each: 64 × 64
 # networks, 8000 environment steps, 1000 random warm-up steps, an evaluation of 5 deterministic
 # episodes every 1000 steps, and the agent kept every 1000 steps (`snapshots/`), so we can go
 # back and question the critic and the policy at any point of training. Pendulum is cheap enough
@@ -186,7 +189,7 @@ print("baseline (automatic alpha, tau = 0.005, two critics, target entropy -1):"
 # randomly. The automatic temperature (`alpha = "auto"`, starting at $\alpha = 1$) adjusts
 # $\log\alpha$ so that the policy's entropy tracks a target, $-\dim\mathcal A = -1$ nat here.
 #
-# Pendulum's rewards are between $-16.3$ and $0$ per step, and the entropy of a 1-D squashed
+# Pendulum's rewards are between about $-16.3$ and $0$ per step, and the entropy of a 1-D squashed
 # Gaussian is at most $\log 2 \approx 0.69$ nats (uniform on $[-1, 1]$), so $\alpha = 1$ is a
 # large but not overwhelming bonus near the bottom, and a dominant one near the top, where the
 # reward is close to 0.

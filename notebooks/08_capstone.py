@@ -44,9 +44,13 @@ from minisac.runio import read_csv
 # | 11 | `run_capstone` | the pieces again, a probe run, no minisac agent code, then the learning run |
 # | 13 | `relabel_future`, `GoalReplayBuffer`, `GoalAgent`, `run_maze` (stretch) | your sheet-04 HER again; whole episodes, only finished ones sampled, the new goal in obs **and** next_obs, the draws' order; the dict read as (observation, desired goal); then the maze's learning run |
 #
-# Why the clamp on log σ: the actor's loss holds $\alpha\log\pi(\tilde a\mid s) \approx
-# -\alpha\log\sigma$; a head that drives log σ to −50 makes that term +50α and the loss explodes,
-# while log σ = +50 overflows `exp` to inf. Clamping to [−5, 2] keeps σ in [0.0067, 7.39].
+# Why the clamp on log σ: it is a numerical guard, not part of SAC's objective. The loss does
+# not reward a tiny σ, it penalises one: its term $\alpha\log\pi(\tilde a\mid s) \approx
+# -\alpha\log\sigma + \text{const}$ grows as σ shrinks. But the head's output is unconstrained,
+# and what reads it is not safe at every value: in float32, `exp(log σ)` overflows to inf once
+# log σ passes about 88.7, and a σ far below the size of μ makes $\tilde a = \mu + \sigma\epsilon$
+# round to μ, so the critic's gradient no longer reaches log σ through the sample. The range is
+# a convention (implementations differ); clamping to [−5, 2] keeps σ in [0.0067, 7.39].
 
 # %%
 low, high = stage4.LOG_STD_MIN, stage4.LOG_STD_MAX
@@ -59,8 +63,9 @@ print(f"log σ in [{low:g}, {high:g}]  ->  σ in [{np.exp(low):.4f}, {np.exp(hig
 # shipped minisac run `results/pendulum_sac_s0`: 256 × 256 networks, Adam at 3·10⁻⁴, batch 256,
 # γ = 0.99, τ = 0.005, α learned from 1, 1000 random warm-up steps, and every 2000 steps a
 # deterministic evaluation of 10 episodes. It passes when the last evaluation reaches the
-# threshold below. Random torques score about −1200; a pendulum swung up and held from every
-# start scores about −150.
+# threshold below. Uniformly random torques score about −1210 (100 seeded episodes,
+# `tests/test_prose_claims.py`); the shipped runs, swung up and held, end between −198 and −186 at
+# 20 000 steps.
 
 # %%
 run = read_csv(ROOT / "results" / "pendulum_sac_s0" / "eval.csv")
@@ -80,10 +85,14 @@ plt.show()
 
 # %% [markdown]
 # The threshold leaves room: minisac's own runs with these settings scored between −578 and −196
-# at 6000 steps, and the sheet's solution passed on every seed measured (`MEASURED` in
-# `tests/test_capstone.py`). An agent that has not learned stays near −1200. So a miss means a
-# bug, not bad luck, and the check says where to look. In the sheet the same plot is drawn live,
-# your evaluations appearing beside the shipped curve as they come in; the run takes about two
+# at 6000 steps, and the sheet's solution passed on every seed measured, 12 of 12, between −513
+# and −120 (`MEASURED` in `tests/test_capstone.py`). Before they learn, the shipped runs score
+# −1713 to −1779 (at 2000 steps): the outcomes are far apart, not spread around one value. Twelve
+# passes out of twelve bound the chance that a correct agent misses only to below 22 % (a 95 %
+# upper bound, $1 - 0.05^{1/12}$), so a miss does not prove a bug: run the check again with
+# another seed, and if it misses again, look where the check says. In the sheet the same plot is
+# drawn live, your evaluations appearing beside the shipped curve as they come in; the run takes
+# about two
 # minutes on a laptop CPU.
 #
 # ## 3. Graded like the other sheets
@@ -137,5 +146,11 @@ assert min(with_her) > 2 * max(without)  # ... and far above every run without r
 
 # %% [markdown]
 # Every shipped run with HER is above the threshold at 10 000 steps, each by more than twice
-# the best run without relabelling: in this maze, at this budget, relabelling is what learns.
+# the best run without relabelling. With three seeds per arm that ranking is as strong as three
+# seeds can make it: if HER made no difference, all three HER runs would come out on top with
+# probability $1/\binom{6}{3} = 1/20$, so it is significant at the 5 % level and no better.
+# Relabelling is not the only thing that learns: the runs without HER learn too, more slowly.
+# At 30 000 steps they succeed in 0.75, 0.75 and 0.70 of their 20 evaluation episodes, the runs
+# with HER in 1.00, 0.90 and 1.00; three seeds per arm cannot tell how large the gap is by then.
+# So in this maze, at this budget, relabelling makes learning faster.
 # Your own agent's seeds are in `tests/test_maze.py` (`MEASURED`).

@@ -1,0 +1,163 @@
+"""Numbers and statements of the notebooks' prose about the shipped runs and the environments.
+
+Each test is the evidence of one or more entries of docs/claims.toml (the entry names it), so a
+change to a shipped run, to an environment or to the text that would make a sentence false fails
+here with a readable name.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from minisac.check import maze, stage4
+from minisac.distributions import log1m_tanh_sq
+from minisac.runio import read_csv
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results"
+
+
+def eval_at(run: str, step: int, column: str = "mean_return") -> float:
+    evals = read_csv(RESULTS / run / "eval.csv")
+    return float(evals[column][evals["step"] == step][0])
+
+
+def test_pendulum_step_cost_floor_and_every_sweep_evaluation_above_it():
+    """nb06: a step costs at most pi^2 + 0.1*8^2 + 0.001*2^2 = 16.27; 200 steps -> about -3255."""
+    env = gym.make("Pendulum-v1").unwrapped
+    worst_step = math.pi**2 + 0.1 * env.max_speed**2 + 0.001 * env.max_torque**2
+    assert (env.max_speed, env.max_torque) == (8, 2.0)
+    assert round(worst_step, 2) == 16.27 and round(worst_step, 1) == 16.3
+    assert round(200 * worst_step, -1) == 3250 and round(200 * worst_step) == 3255
+    # the bound is not violated by any evaluation of the Pendulum sweeps
+    worst_eval = min(
+        float(row["mean_return"])
+        for sweep in sorted((RESULTS / "sweeps").glob("pendulum_*"))
+        for row in csv.DictReader((sweep / "sweep.csv").open())
+    )
+    assert -200 * worst_step < worst_eval < -1600  # the old bound "about -1600" was wrong
+
+
+def test_random_torques_score_about_minus_1210_on_pendulum():
+    """nb08: uniformly random torques, 100 seeded episodes: about -1210 (standard error ~30)."""
+    env = gym.make("Pendulum-v1")
+    rng = np.random.default_rng(0)
+    returns = []
+    for episode in range(100):
+        env.reset(seed=episode)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(rng.uniform(-2, 2, size=1))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    assert round(float(np.mean(returns)), -1) == -1210
+    assert np.std(returns) / 10 < 40
+
+
+def test_shipped_pendulum_runs_quoted_by_the_capstone():
+    """nb08: -578..-196 at 6000 steps (float32 and bfloat16 runs), -1779..-1713 at 2000 steps,
+    -198..-186 at 20 000 steps (float32 runs)."""
+    f32 = [f"pendulum_sac_s{s}" for s in (0, 1, 2)]
+    all_runs = f32 + [f"pendulum_sac_bf16_s{s}" for s in (0, 1, 2)]
+    at_6000 = [eval_at(r, 6000) for r in all_runs]
+    assert (round(min(at_6000)), round(max(at_6000))) == (-578, -196)
+    at_2000 = [eval_at(r, 2000) for r in f32]
+    assert (round(min(at_2000)), round(max(at_2000))) == (-1779, -1713)
+    at_20000 = [eval_at(r, 20_000) for r in f32]
+    assert (round(min(at_20000)), round(max(at_20000))) == (-198, -186)
+
+
+def test_capstone_solution_seeds_and_the_bound_on_a_miss():
+    """nb08: 12 of 12 solution seeds pass, between -513 and -120; 95% upper bound 22% on a miss."""
+    from test_capstone import MEASURED
+
+    values = list(MEASURED.values())
+    assert len(values) == 12 and min(values) >= stage4.CAPSTONE_THRESHOLD
+    assert (round(min(values)), round(max(values))) == (-513, -120)
+    upper = 1 - 0.05 ** (1 / len(values))  # P(no miss in 12) = 0.05 at this miss rate
+    assert round(100 * upper) == 22
+
+
+def test_float32_exp_overflows_past_88_7():
+    """nb08 (why the clamp): exp(log sigma) overflows float32 once log sigma passes about 88.7."""
+    assert round(math.log(np.finfo(np.float32).max), 1) == 88.7
+    assert torch.isinf(torch.exp(torch.tensor(89.0))) and torch.isfinite(
+        torch.exp(torch.tensor(88.0))
+    )
+    # and a sigma far below mu's size rounds the reparameterised sample to mu
+    mu, sigma = torch.tensor(0.5), torch.exp(torch.tensor(-50.0))
+    assert mu + sigma * 1.0 == mu
+
+
+def test_her_against_no_her_in_the_maze():
+    """nb08: at 10 000 steps every HER run > threshold and > 2x the best run without HER (a
+    1/20 permutation level with 3 seeds per arm); at 30 000 steps success 0.75, 0.75, 0.70
+    without HER and 1.00, 0.90, 1.00 with it."""
+    her = [eval_at(f"pointmaze_umaze_her_s{s}", maze.MAZE_STEPS) for s in (0, 1, 2)]
+    without = [eval_at(f"pointmaze_umaze_sac_s{s}", maze.MAZE_STEPS) for s in (0, 1, 2)]
+    assert min(her) > maze.MAZE_THRESHOLD and min(her) > 2 * max(without)
+    assert math.comb(6, 3) == 20
+    success = {
+        arm: [eval_at(f"pointmaze_umaze_{arm}_s{s}", 30_000, "success_rate") for s in (0, 1, 2)]
+        for arm in ("sac", "her")
+    }
+    assert success == {"sac": [0.75, 0.75, 0.70], "her": [1.0, 0.9, 1.0]}
+
+
+def test_pointmaze_temperature_falls_to_about_0_01():
+    """nb04: after 30 000 steps the temperature of the shipped HER run is about 0.01."""
+    progress = read_csv(RESULTS / "pointmaze_umaze_her_s0" / "progress.csv")
+    assert round(float(progress["alpha"][progress["step"] == 30_000][0]), 2) == 0.01
+
+
+def test_humanoidstandup_resumed_with_an_empty_buffer():
+    """nb05: started with --save-buffer, resumed at 140 000 with no saved buffer; alpha and mean Q
+    in the episodes either side of the resume; the first logged entropy estimate near -90."""
+    run = RESULTS / "humanoidstandup_sac_s0"
+    assert "--save-buffer" in (run / "COMMAND.txt").read_text()
+    log = (run / "resume_at_140000.log").read_text()
+    assert "has no saved replay buffer" in log and "with an empty buffer" in log
+    progress = read_csv(run / "progress.csv")
+    before = progress["step"] == 140_000
+    after = progress["step"] == 141_000
+    assert round(float(progress["alpha"][before][0]), 2) == 0.48
+    assert round(float(progress["q_mean"][before][0])) == 9691
+    assert round(float(progress["alpha"][after][0]), 2) == 0.45
+    assert round(float(progress["q_mean"][after][0])) == 11709
+    logged = np.isfinite(progress["entropy"])
+    assert round(float(progress["entropy"][logged][0]), -1) == -90
+
+
+def test_stable_log1m_tanh_sq_at_20_is_minus_38_6():
+    """nb01 section 3.3: log(1 - tanh(u)^2) is about 2 log 2 - 2|u|, -38.6 at u = 20."""
+    value = log1m_tanh_sq(torch.tensor(20.0)).item()
+    assert round(value, 1) == -38.6 and round(2 * math.log(2) - 40, 1) == -38.6
+
+
+def test_capstone_settings_are_the_shipped_pendulum_runs():
+    """nb08 section 2: the capstone's learning check uses the settings of results/pendulum_sac_s0."""
+    import json
+
+    config = json.loads((RESULTS / "pendulum_sac_s0" / "config.json").read_text())
+    sac = config["sac"]
+    assert (config["env_id"], config["eval_every"], config["eval_episodes"]) == (
+        "Pendulum-v1",
+        2000,
+        10,
+    )
+    assert sac["hidden"] == [256, 256] and sac["batch_size"] == 256
+    assert sac["actor_lr"] == sac["critic_lr"] == sac["alpha_lr"] == 3e-4
+    assert (sac["gamma"], sac["tau"], sac["initial_alpha"], sac["learning_starts"]) == (
+        0.99,
+        0.005,
+        1.0,
+        1000,
+    )
+    assert stage4.CAPSTONE_STEPS == 6000
