@@ -54,6 +54,8 @@ __all__ = [
     "reinforce_estimates",
     "importance_weights",
     "importance_second_moment",
+    "weighted_return_moments",
+    "importance_sampling_variances",
 ]
 
 
@@ -315,8 +317,9 @@ def importance_second_moment(mdp: FiniteMDP, pi_target, pi_behaviour, start, hor
     """E_behaviour[w²] of the ``horizon``-step episode weight w, exactly, by a backward recursion.
 
     u_0 = 1 and u_{k+1}(s) = Σ_a π_target(a|s)² / π_behaviour(a|s) · Σ_s' P(s'|s, a) u_k(s');
-    the answer is Σ_s ρ₀(s) u_horizon(s). Since E[w] = 1, the variance of w is this minus 1,
-    and n episodes carry about n / E[w²] episodes' worth of information (the effective sample size).
+    the answer is Σ_s ρ₀(s) u_horizon(s). Since E[w] = 1, the variance of w is this minus 1.
+    Kish's effective sample size n / E[w²] comes from it; it describes the *self-normalised*
+    estimate only, and only roughly (see :func:`importance_sampling_variances`).
     """
     target = _as_policy(mdp, pi_target)
     behaviour = _as_policy(mdp, pi_behaviour)
@@ -325,3 +328,64 @@ def importance_second_moment(mdp: FiniteMDP, pi_target, pi_behaviour, start, hor
     for _ in range(horizon):
         u = (ratio_sq * (mdp.P @ u)).sum(axis=1)
     return float(np.asarray(start, dtype=np.float64) @ u)
+
+
+def weighted_return_moments(
+    mdp: FiniteMDP, pi_target, pi_behaviour, start, horizon: int
+) -> tuple[float, float, float]:
+    """``(E_β[w²], E_β[w² R], E_β[w² R²])`` for ``horizon``-step episodes, exactly.
+
+    w is the episode's importance weight Π_t π_target(a_t|s_t) / π_behaviour(a_t|s_t) and R its
+    discounted return Σ_t γ^t r(s_t, a_t). Under β every step contributes the factor
+    q(a|s) = π_target(a|s)² / π_behaviour(a|s), so the three sums are a backward recursion over
+    the return-to-go G from each state, k steps before the end (m0 = 1, m1 = m2 = 0 at the end):
+
+        m0(s) = Σ_a q Σ_s' P m0(s'),
+        m1(s) = Σ_a q Σ_s' P [r m0(s') + γ m1(s')],
+        m2(s) = Σ_a q Σ_s' P [r² m0(s') + 2 r γ m1(s') + γ² m2(s')],
+
+    with r = r(s, a); the answers are ρ₀ · m0, ρ₀ · m1, ρ₀ · m2 after ``horizon`` steps. With
+    target = behaviour, w = 1 and they are 1, E[R] and E[R²].
+    """
+    target = _as_policy(mdp, pi_target)
+    behaviour = _as_policy(mdp, pi_behaviour)
+    q = np.where(target > 0, target**2 / np.where(behaviour > 0, behaviour, 1.0), 0.0)  # (S, A)
+    r, g = mdp.R, mdp.gamma
+    m0, m1, m2 = np.ones(mdp.n_states), np.zeros(mdp.n_states), np.zeros(mdp.n_states)
+    for _ in range(horizon):
+        e0, e1, e2 = mdp.P @ m0, mdp.P @ m1, mdp.P @ m2  # (S, A) each: expectations over s'
+        m0, m1, m2 = (
+            (q * e0).sum(axis=1),
+            (q * (r * e0 + g * e1)).sum(axis=1),
+            (q * (r**2 * e0 + 2 * r * g * e1 + g**2 * e2)).sum(axis=1),
+        )
+    rho = np.asarray(start, dtype=np.float64)
+    return float(rho @ m0), float(rho @ m1), float(rho @ m2)
+
+
+def importance_sampling_variances(
+    mdp: FiniteMDP, pi_target, pi_behaviour, start, horizon: int
+) -> dict[str, float]:
+    """Exact per-episode variances of the two importance-sampling estimates of J(π_target).
+
+    With n episodes of β, the **plain** estimate (1/n) Σ w_i R_i is unbiased with variance
+    ``plain / n``, where plain = E_β[w² R²] − J². The **self-normalised** estimate
+    Σ w_i R_i / Σ w_i is biased by O(1/n) and, to first order in 1/n (the delta method), has
+    variance ``self_normalised / n`` with self_normalised = E_β[w² (R − J)²]. ``on_policy`` is
+    Var_π(R), the variance of one episode of the target itself.
+
+    Kish's effective sample size n / E[w²] says that self_normalised ≈ E[w²] · on_policy: true
+    when (R − J)² is about uncorrelated with w². The plain estimate has no such rule: it also
+    pays for the spread of w itself, about (E[w²] − 1) J², which is large whenever J is far
+    from 0, for example when every reward is positive.
+    """
+    J = objective(mdp, pi_target, start)
+    m0, m1, m2 = weighted_return_moments(mdp, pi_target, pi_behaviour, start, horizon)
+    _, _, on_m2 = weighted_return_moments(mdp, pi_target, pi_target, start, horizon)
+    return {
+        "J": J,
+        "second_moment": m0,
+        "plain": m2 - J**2,
+        "self_normalised": m2 - 2 * J * m1 + J**2 * m0,
+        "on_policy": on_m2 - J**2,
+    }

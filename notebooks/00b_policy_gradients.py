@@ -35,6 +35,7 @@
 # %%
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy.stats import norm
 
 from minisac import policy_gradient as pg
 from minisac import tabular
@@ -265,43 +266,92 @@ assert np.all(np.diff(curve) > 0) and J_opt - curve[-1] < 0.05 * (J_opt - curve[
 # $$J(\pi) = \mathbb{E}_{\tau\sim\beta}\big[w(\tau)\,R(\tau)\big],\qquad
 # w(\tau) = \prod_t \frac{\pi(a_t\mid s_t)}{\beta(a_t\mid s_t)}.$$
 #
-# The environment's probabilities cancel in the ratio, so no model is needed here either. It is
-# unbiased, but the weights multiply over the episode: their second moment $\mathbb{E}[w^2]$,
-# computed exactly by `pg.importance_second_moment`, grows with the distance between the
-# policies, and about $n / \mathbb{E}[w^2]$ of $n$ episodes' worth of information is left (the
-# **effective sample size**). We move the target away from the behaviour policy, $\pi_\lambda =
-# \mathrm{softmax}(\theta + \lambda\,\Delta)$ for one fixed random direction $\Delta$.
+# The environment's probabilities cancel in the ratio, so no model is needed here either. With
+# $n$ episodes of $\beta$ there are two ways to turn this into an estimate:
+#
+# $$\hat J_{\text{IS}} = \frac1n\sum_i w_i R_i, \qquad
+# \hat J_{\text{SN}} = \frac{\sum_i w_i R_i}{\sum_i w_i}.$$
+#
+# The **plain** estimate $\hat J_{\text{IS}}$ is unbiased, and its variance is exactly
+# $\operatorname{Var}(\hat J_{\text{IS}}) = \big(\mathbb{E}_\beta[w^2R^2] - J^2\big)/n$. The
+# **self-normalised** estimate $\hat J_{\text{SN}}$ divides by the weights' own sum (which
+# averages to $n$, since $\mathbb{E}_\beta[w] = 1$); it is biased by $O(1/n)$ and, to first order
+# in $1/n$, has variance $\mathbb{E}_\beta[w^2(R-J)^2]/n$. `pg.importance_sampling_variances`
+# computes all three quantities exactly, by a backward recursion over the return-to-go
+# (`pg.weighted_return_moments`, checked against every episode enumerated in
+# `tests/test_policy_gradient.py`), together with $\operatorname{Var}_\pi(R)$, the variance of one
+# episode of the target itself.
+#
+# The rule of thumb, **Kish's effective sample size** $n_{\text{eff}} = n/\mathbb{E}_\beta[w^2]$
+# ($\mathbb{E}_\beta[w^2]$ is `pg.importance_second_moment`), says that $n$ weighted episodes are
+# worth $n/\mathbb{E}[w^2]$ episodes of $\pi$: that
+# $\operatorname{Var}(\hat J) \approx \mathbb{E}[w^2]\operatorname{Var}_\pi(R)/n$. It comes from
+# a weighted average of values whose spread does not depend on their weights, so it is a
+# statement about the **self-normalised** estimate, and it holds when $(R - J)^2$ is about
+# uncorrelated with $w^2$. The plain estimate has no such rule: it also pays for the spread of the
+# weights themselves, about $(\mathbb{E}[w^2] - 1)\,J^2$, which is enormous here because every
+# reward is positive and $J \approx 5$ is large next to the spread of $R$. (Add a constant to
+# every reward and $\hat J_{\text{SN}}$ moves by exactly that constant times $\sum_t\gamma^t$,
+# its variance unchanged; the plain estimate's variance grows.)
+#
+# We move the target away from the behaviour policy, $\pi_\lambda =
+# \mathrm{softmax}(\theta + \lambda\,\Delta)$ for one fixed random direction $\Delta$, and
+# print both estimates with their exact standard deviations, and the variance of each relative
+# to $\operatorname{Var}_\pi(R)$ next to Kish's prediction $\mathbb{E}[w^2]$. The asserts
+# hold for **any** seed at a stated false-alarm rate: each estimate must lie within $z$ exact
+# standard deviations of the exact $J$, with $z = 3.84$, the two-sided normal quantile for
+# $10^{-3}/8$ (eight comparisons, so at most $10^{-3}$ in all: a Bonferroni bound). The normal
+# approximation is safe here: $w$ and $R$ are bounded, and $n = 100\,000$.
 
 # %%
 behaviour = pi
 direction = np.random.default_rng(3).normal(size=theta.shape)
 off_batch = pg.sample_episodes(mdp, behaviour, start, 100_000, HORIZON, np.random.default_rng(4))
 off_returns = (off_batch.rewards * mdp.gamma ** np.arange(HORIZON)).sum(axis=1)
-
-print(" lambda  max KL   J(target)  IS estimate ± std err   E[w^2]  effective fraction")
-second_moments, std_errs = [], []
+Z = float(norm.isf(1e-3 / 16))  # two-sided, 1e-3 / 8 per comparison
+print(f"z = {Z:.2f}: a correct estimate fails an assert below with probability at most 1e-3")
+print(
+    "\n lambda  max KL  J(target)   plain IS ± exact sd   self-norm. ± exact sd"
+    "   E[w^2]  Var ratio: plain  self-norm."
+)
+second_moments, plain_sd, plain_ratio, sn_ratio = [], [], [], []
 for lam in [0.0, 0.5, 1.0, 2.0]:
     target = pg.softmax_policy(theta + lam * direction)
     w = pg.importance_weights(off_batch, target, behaviour)
-    est = w * off_returns
-    std_err = est.std() / np.sqrt(off_batch.n)
-    J_target = pg.objective(mdp, target, start)
-    m2 = pg.importance_second_moment(mdp, target, behaviour, start, HORIZON)
-    second_moments.append(m2)
-    std_errs.append(std_err)
-    assert abs(est.mean() - J_target) < std_err + 1e-12  # unbiased: within one standard error
+    plain = (w * off_returns).mean()
+    self_normalised = (w * off_returns).sum() / w.sum()
+    v = pg.importance_sampling_variances(mdp, target, behaviour, start, HORIZON)
+    sd_plain = np.sqrt(v["plain"] / off_batch.n)
+    sd_sn = np.sqrt(v["self_normalised"] / off_batch.n)
+    assert abs(plain - v["J"]) < Z * sd_plain  # unbiased, at false-alarm rate 1e-3 / 8
+    assert abs(self_normalised - v["J"]) < Z * sd_sn  # consistent, at the same rate
+    second_moments.append(v["second_moment"])
+    plain_sd.append(sd_plain)
+    plain_ratio.append(v["plain"] / v["on_policy"])
+    sn_ratio.append(v["self_normalised"] / v["on_policy"])
     print(
-        f"{lam:6.1f}  {pg.max_kl(behaviour, target):6.3f}   {J_target:7.4f}"
-        f"   {est.mean():7.3f} ± {std_err:.3f}      {m2:7.2f}   {1 / m2:.3f}"
+        f"{lam:6.1f}  {pg.max_kl(behaviour, target):6.3f}   {v['J']:7.4f}"
+        f"     {plain:7.4f} ± {sd_plain:.4f}       {self_normalised:7.4f} ± {sd_sn:.4f}"
+        f"   {v['second_moment']:6.2f}   {plain_ratio[-1]:10.1f}   {sn_ratio[-1]:8.2f}"
     )
+second_moments, plain_ratio, sn_ratio = map(np.array, (second_moments, plain_ratio, sn_ratio))
 assert np.all(np.diff(second_moments) > 0) and np.isclose(second_moments[0], 1.0)
-assert np.all(np.diff(std_errs) > 0)
+assert np.all(np.diff(plain_sd) > 0)  # exact: the plain estimate gets noisier as lambda grows
+# Kish's n / E[w^2] does not describe the plain estimate: it loses 50 times more than that ...
+assert np.all(plain_ratio[1:] > 50 * second_moments[1:])
+# ... and for the self-normalised one it is a rough, here pessimistic, guide
+assert np.all(sn_ratio[1:] < second_moments[1:]) and np.all(sn_ratio[1:] > 0.4 * second_moments[1:])
 
 # %% [markdown]
-# (The sampled column agrees with the exact $J$ of the target within one standard error, and the
-# standard error grows as the target moves away.) The horizon makes it worse: the per-step
-# ratios multiply, so for a fixed per-step mismatch $\mathbb{E}[w^2]$ grows **exponentially**
-# with the number of steps. Below, the same per-state policies on layered MDPs of 1 to 8 layers.
+# Both estimates agree with the exact $J$ of each target. Their noise does not: at $\lambda = 2$
+# (maximum KL 3.8, $\mathbb{E}[w^2] = 23.6$) the plain estimate's variance is about 2 700 times
+# that of one on-policy episode, so its 100 000 episodes are worth about 38 episodes of $\pi$,
+# not the $100\,000/23.6 \approx 4\,200$ that Kish's rule would promise. The self-normalised
+# estimate loses a factor of about 11, less than the rule's 23.6. So $n/\mathbb{E}[w^2]$ is a
+# rough guide for self-normalised weights and no guide at all for the plain estimate.
+# Both grow with $\mathbb{E}[w^2]$, and the horizon makes that worse: the per-step ratios
+# multiply, so for a fixed per-step mismatch $\mathbb{E}[w^2]$ grows **exponentially** with the
+# number of steps. Below, the same per-state policies on layered MDPs of 1 to 8 layers.
 
 # %%
 horizons = np.arange(1, 9)
@@ -329,9 +379,20 @@ plt.show()
 # %% [markdown]
 # Every step multiplies $\mathbb{E}[w^2]$ by the same factor here (the policies are the same in
 # every state, and $\sum_a \pi^2/\beta$ is the per-step factor). That is why long-horizon
-# off-policy learning does not reweight whole episodes. SAC sidesteps it altogether: its critic
-# learns $Q(s,a)$ from single transitions $(s, a, r, s')$, and a one-step Bellman target needs no
-# ratio for the action already taken; the next action is drawn fresh from the current policy.
+# off-policy learning does not reweight whole episodes.
+#
+# **From exact advantages to a learned critic.** Everything in this notebook used exact
+# quantities ($Q^\pi$, $A^\pi$, $d^\pi$) or whole sampled episodes. SAC has neither, and it
+# replaces the product of ratios by a learned function. Its critic $Q_\phi(s,a)$ is regressed on
+# one-step targets $r + \gamma\,\mathbb{E}_{a'\sim\pi}[Q(s',a') - \alpha\log\pi(a'\mid s')]$
+# built from single stored transitions $(s, a, r, s')$ of any older policy. No ratio is needed
+# for the action $a$, because $Q$ is a function of it: the target conditions on $a$ instead of
+# averaging over it. None is needed for $a'$ either, because the next action is drawn fresh from
+# the current policy. What is left of the mismatch is the distribution of the stored states and
+# actions, which decides *where* the regression fits the critic well, not what each target
+# estimates. The trade is variance for bias: instead of a weight whose second moment grows
+# exponentially with the horizon, a function approximator that bootstraps on its own estimates
+# and can be wrong, the subject of notebook 03 (overestimation, target networks) and 06.
 #
 # ## 6. The performance difference lemma
 #

@@ -103,15 +103,26 @@ def test_surrogate_and_trpo_numbers():
     assert 4 * 0.9 / (1 - 0.9) ** 2 == pytest.approx(360)
 
 
-def test_importance_sampling_standard_errors(setting):
-    """pg-is-ess: 'the standard error grew from 0.002 to 0.077' (lambda = 0 to 2)."""
+def test_importance_sampling_variances_quoted_by_the_notebook_and_pg_is_ess(setting):
+    """00b section 5 and pg-is-ess: at lambda = 2 the plain estimate's variance is about 2 700
+    times Var_pi(R) (so 100 000 episodes are worth about 38), the self-normalised one's about 11,
+    Kish's n / E[w^2] about 4 200; J is about 5 and the standard deviation grows 0.0015 -> 0.076."""
     mdp, start, theta = setting
     pi = pg.softmax_policy(theta)
     direction = np.random.default_rng(3).normal(size=theta.shape)
-    batch = pg.sample_episodes(mdp, pi, start, 100_000, HORIZON, np.random.default_rng(4))
-    returns = (batch.rewards * mdp.gamma ** np.arange(HORIZON)).sum(axis=1)
-    errors = []
-    for lam in [0.0, 2.0]:
-        w = pg.importance_weights(batch, pg.softmax_policy(theta + lam * direction), pi)
-        errors.append(round((w * returns).std() / np.sqrt(batch.n), 3))
-    assert errors == [0.002, 0.077]
+    v = {
+        lam: pg.importance_sampling_variances(
+            mdp, pg.softmax_policy(theta + lam * direction), pi, start, HORIZON
+        )
+        for lam in (0.0, 2.0)
+    }
+    far = v[2.0]
+    assert round(far["plain"] / far["on_policy"], -2) == 2700
+    assert round(100_000 / (far["plain"] / far["on_policy"])) == 38
+    assert round(far["self_normalised"] / far["on_policy"]) == 11
+    assert (
+        round(far["second_moment"], 1) == 23.6 and round(100_000 / far["second_moment"], -2) == 4200
+    )
+    assert round(far["J"]) == 5 and round(far["J"] ** 2) == 25
+    sd = [np.sqrt(v[lam]["plain"] / 100_000) for lam in (0.0, 2.0)]
+    assert (round(sd[0], 4), round(sd[1], 3)) == (0.0015, 0.076)

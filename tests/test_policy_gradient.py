@@ -171,3 +171,67 @@ def test_importance_second_moment_matches_sampling():
         pg.sample_episodes(mdp, behaviour, start, 100_000, 3, rng), target, behaviour
     )
     assert (w**2).mean() == pytest.approx(exact, rel=0.05)
+
+
+def enumerate_episodes(mdp, pi, start, horizon):
+    """Every (probability, states, actions) of ``horizon``-step episodes, by brute force."""
+    paths = [(p, [s], []) for s, p in enumerate(start) if p > 0]
+    for _ in range(horizon):
+        longer = []
+        for p, states, actions in paths:
+            s = states[-1]
+            for a in range(mdp.n_actions):
+                for s_next in np.flatnonzero(mdp.P[s, a]):
+                    longer.append(
+                        (p * pi[s, a] * mdp.P[s, a, s_next], [*states, s_next], [*actions, a])
+                    )
+        paths = longer
+    return paths
+
+
+def test_weighted_return_moments_match_enumeration_of_every_episode():
+    mdp, start = pg.layered_mdp(n_layers=3, reward_offset=1.0, seed=7)
+    rng = np.random.default_rng(7)
+    theta = rng.normal(size=mdp.R.shape)
+    behaviour = pg.softmax_policy(theta)
+    target = pg.softmax_policy(theta + rng.normal(size=mdp.R.shape))
+    sums = np.zeros(3)
+    for p, states, actions in enumerate_episodes(mdp, behaviour, start, 3):
+        w = np.prod(
+            [target[s, a] / behaviour[s, a] for s, a in zip(states[:-1], actions, strict=True)]
+        )
+        R = sum(
+            mdp.gamma**t * mdp.R[s, a]
+            for t, (s, a) in enumerate(zip(states[:-1], actions, strict=True))
+        )
+        sums += p * np.array([w**2, w**2 * R, w**2 * R**2])
+    exact = pg.weighted_return_moments(mdp, target, behaviour, start, 3)
+    assert np.allclose(exact, sums, rtol=1e-12)
+    assert exact[0] == pytest.approx(pg.importance_second_moment(mdp, target, behaviour, start, 3))
+    # on-policy: w = 1, so the moments are 1, J and E[R^2]
+    same = pg.weighted_return_moments(mdp, target, target, start, 3)
+    assert same[0] == pytest.approx(1.0) and same[1] == pytest.approx(
+        pg.objective(mdp, target, start)
+    )
+
+
+def test_importance_sampling_variances_match_sampling():
+    mdp, start = pg.layered_mdp(n_layers=3, reward_offset=1.0, seed=5)
+    rng = np.random.default_rng(5)
+    theta = rng.normal(size=mdp.R.shape)
+    behaviour = pg.softmax_policy(theta)
+    target = pg.softmax_policy(theta + rng.normal(scale=0.5, size=mdp.R.shape))
+    v = pg.importance_sampling_variances(mdp, target, behaviour, start, 3)
+    batch = pg.sample_episodes(mdp, behaviour, start, 200_000, 3, rng)
+    w = pg.importance_weights(batch, target, behaviour)
+    R = (batch.rewards * mdp.gamma ** np.arange(3)).sum(axis=1)
+    assert (w * R).var() == pytest.approx(v["plain"], rel=0.05)
+    assert (w**2 * (R - v["J"]) ** 2).mean() == pytest.approx(v["self_normalised"], rel=0.05)
+    on = pg.sample_episodes(mdp, target, start, 200_000, 3, rng)
+    R_on = (on.rewards * mdp.gamma ** np.arange(3)).sum(axis=1)
+    assert R_on.var() == pytest.approx(v["on_policy"], rel=0.05)
+    # a constant added to every reward leaves the self-normalised variance alone, not the plain one
+    shifted = pg.layered_mdp(n_layers=3, reward_offset=11.0, seed=5)[0]
+    v_shifted = pg.importance_sampling_variances(shifted, target, behaviour, start, 3)
+    assert v_shifted["self_normalised"] == pytest.approx(v["self_normalised"], rel=1e-9)
+    assert v_shifted["plain"] > 10 * v["plain"]
