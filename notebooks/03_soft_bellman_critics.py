@@ -41,6 +41,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from scipy.optimize import brentq
+from scipy.special import logsumexp
 
 from minisac import tabular
 from minisac.gridworlds import random_mdp
@@ -616,22 +617,150 @@ plt.show()
 # ## 5. The temperature: driving the entropy to its target
 #
 # Instead of fixing $\alpha$, SAC fixes a **target entropy** $\bar{\mathcal H}$ and adapts
-# $\alpha$ with `temperature_loss`,
+# $\alpha$. That is not a heuristic bolted on: $\alpha$ is the **Lagrange multiplier** of a
+# constrained problem, and the temperature loss is **dual gradient descent** on it.
+#
+# **The constrained problem.** Keep the critic $Q$ of section 4 fixed. The actor picks a policy
+# in every state, and we ask for the largest expected $Q$ whose average entropy is at least
+# $\bar{\mathcal H}$:
+#
+# $$\max_\pi\; \operatorname{mean}_s \sum_a \pi(a\mid s)\,Q(s,a)
+# \quad\text{subject to}\quad \operatorname{mean}_s \mathcal H\big(\pi(\cdot\mid s)\big) \ge \bar{\mathcal H}.$$
+#
+# **The Lagrangian** adds the constraint with a multiplier $\alpha \ge 0$:
+#
+# $$\mathcal L(\pi, \alpha) = \operatorname{mean}_s\Big[\sum_a \pi(a\mid s)\,Q(s,a) + \alpha\,\mathcal H\big(\pi(\cdot\mid s)\big)\Big] - \alpha\,\bar{\mathcal H}.$$
+#
+# For a fixed $\alpha$, maximising $\mathcal L$ over $\pi$ is the actor's problem of section 4:
+# the maximiser is the Boltzmann policy $\pi_\alpha = \operatorname{softmax}(Q/\alpha)$, with value
+# $\alpha\log\sum_a e^{Q(s,a)/\alpha}$ in each state. So the **dual function** is
+#
+# $$g(\alpha) = \max_\pi \mathcal L(\pi, \alpha) = \operatorname{mean}_s\, \alpha \log \sum_a e^{Q(s,a)/\alpha} \;-\; \alpha\,\bar{\mathcal H}.$$
+#
+# For every $\alpha \ge 0$ it bounds the constrained optimum from above (**weak duality**: for a
+# feasible $\pi$ the added term $\alpha(\mathcal H - \bar{\mathcal H})$ is $\ge 0$), and it is
+# convex, a maximum of functions affine in $\alpha$. The **dual problem** is
+# $\min_{\alpha \ge 0} g(\alpha)$. Its gradient needs no derivative of $\pi_\alpha$, because
+# $\pi_\alpha$ maximises $\mathcal L$ (the envelope theorem):
+#
+# $$g'(\alpha) = \operatorname{mean}_s \mathcal H\big(\pi_\alpha(\cdot\mid s)\big) - \bar{\mathcal H}.$$
+#
+# At the minimum, either $g'(\alpha^\star) = 0$, so the entropy is exactly $\bar{\mathcal H}$ (the
+# constraint is **tight**), or $\alpha^\star = 0$ with the entropy above the target (the
+# constraint is **slack**): **complementary slackness**,
+# $\alpha^\star\big(\mathcal H(\pi_{\alpha^\star}) - \bar{\mathcal H}\big) = 0$. The problem is
+# concave in $\pi$ (a linear objective, a concave entropy) and strictly feasible when
+# $\bar{\mathcal H} < \log 3$ (the uniform policy), so by Slater's condition there is no duality
+# gap: $\pi_{\alpha^\star}$ solves the constrained problem.
+#
+# **The loss is the dual step.** SAC's temperature objective (Haarnoja et al., 2018, "Soft
+# Actor-Critic Algorithms and Applications", arXiv:1812.05905, Section 5, where the same
+# derivation is made for the whole MDP) is $J(\alpha) = \mathbb{E}_{a\sim\pi}[-\alpha\log\pi(a\mid
+# s) - \alpha\bar{\mathcal H}] = \alpha\,(\mathcal H(\pi) - \bar{\mathcal H})$ with $\pi$ held
+# fixed, whose derivative in $\alpha$ is $g'(\alpha)$. minisac's `temperature_loss`, like most
+# implementations, takes the step in $\log\alpha$ instead, which keeps $\alpha$ positive without
+# a projection:
 #
 # $$\mathcal{L}_\alpha = -\log\alpha\cdot\operatorname{mean}_s\big[\textstyle\sum_a
 # \pi(a\mid s)\log\pi(a\mid s) + \bar{\mathcal H}\big], \qquad
 # \frac{\partial\mathcal{L}_\alpha}{\partial\log\alpha} = \mathcal{H}(\pi) - \bar{\mathcal H}.$$
 #
-# Too little entropy makes the gradient negative, so descent raises $\alpha$, which makes the
-# actor's target $\operatorname{softmax}(Q/\alpha)$ flatter, which raises the entropy; too much
-# lowers $\alpha$. We alternate one actor step (with the current $\alpha$, detached) and one
-# temperature step, keeping the critic fixed, with $\bar{\mathcal H} = 0.6$ nats (the uniform
-# policy over three actions has $\log 3 \approx 1.10$).
+# Same sign, same fixed points. Too little entropy makes the gradient negative, so descent raises
+# $\alpha$, which makes the actor's target $\operatorname{softmax}(Q/\alpha)$ flatter, which
+# raises the entropy; too much lowers $\alpha$. SAC does not maximise over $\pi$ before each
+# $\alpha$ step: it alternates one actor step and one temperature step, dual descent with an
+# inexact inner maximisation.
+#
+# **Checked on the oracle.** First exactly, in float64, on the exact soft $Q^\pi$ of section 0:
+# dual descent $\log\alpha \leftarrow \log\alpha - \eta\, g'(\alpha)$ with $\pi_\alpha$ from
+# `tabular.soft_policy_improvement`, for a target $\bar{\mathcal H} = 0.6$ nats (the uniform
+# policy over three actions has $\log 3 \approx 1.10$) and for a target no policy can miss,
+# $\bar{\mathcal H} = -0.5$ (a discrete entropy is never negative, so this constraint cannot
+# bind; continuous SAC's target $-\dim\mathcal A$ can, because a differential entropy can be
+# negative).
+
+
+# %%
+def boltzmann_entropy(Q, alpha):
+    # mean_s H(softmax(Q(s, .) / alpha)): the entropy of the Lagrangian's maximiser pi_alpha
+    return float(tabular.policy_entropy(tabular.soft_policy_improvement(Q, alpha)).mean())
+
+
+def dual_function(Q, alpha, target_entropy):
+    # g(alpha) = mean_s alpha logsumexp(Q(s, .) / alpha) - alpha * target_entropy
+    return float((alpha * logsumexp(Q / alpha, axis=1)).mean() - alpha * target_entropy)
+
+
+def expected_q(Q, pi):
+    # the primal objective: mean_s sum_a pi(a|s) Q(s, a)
+    return float((pi * Q).sum(axis=1).mean())
+
+
+def dual_descent(Q, target_entropy, steps=200, step_size=1.0):
+    # gradient descent on g in log alpha, starting at alpha = 1; returns the alphas visited
+    log_alpha, alphas = 0.0, []
+    for _ in range(steps):
+        log_alpha -= step_size * (boltzmann_entropy(Q, np.exp(log_alpha)) - target_entropy)
+        alphas.append(np.exp(log_alpha))
+    return np.array(alphas)
+
+
+# The tight case: H_bar = 0.6 < log 3.
+alphas_tight = dual_descent(Q_exact, 0.6)
+alpha_root = brentq(lambda a: boltzmann_entropy(Q_exact, a) - 0.6, 1e-3, 1e3)
+pi_star = tabular.soft_policy_improvement(Q_exact, alphas_tight[-1])
+primal_value = expected_q(Q_exact, pi_star)
+duality_gap = dual_function(Q_exact, alphas_tight[-1], 0.6) - primal_value
+print(f"tight:  dual descent alpha = {alphas_tight[-1]:.6f}, root of g'(alpha) = {alpha_root:.6f}")
+print(f"        mean entropy of pi_alpha = {boltzmann_entropy(Q_exact, alphas_tight[-1]):.6f} nats")
+print(
+    f"        primal value {primal_value:.6f}, dual value g(alpha*) {primal_value + duality_gap:.6f}"
+)
+assert abs(alphas_tight[-1] - alpha_root) < 1e-9 * alpha_root  # converged to the root
+assert abs(boltzmann_entropy(Q_exact, alphas_tight[-1]) - 0.6) < 1e-9  # the constraint is tight
+assert abs(duality_gap) < 1e-9  # no duality gap: pi_alpha* solves the constrained problem
+
+# Weak duality, checked against 20 000 random policies: every feasible one scores at most g(alpha*).
+dual_rng = np.random.default_rng(0)
+random_policies = dual_rng.dirichlet(np.ones(N_ACTIONS), size=(20_000, N_STATES))
+feasible = tabular.policy_entropy(random_policies).mean(axis=1) >= 0.6
+best_random = (random_policies * Q_exact).sum(axis=2).mean(axis=1)[feasible].max()
+print(f"        best of {feasible.sum()} feasible random policies: {best_random:.4f}")
+assert best_random <= primal_value + 1e-12
+
+# The slack case: H_bar = -0.5 binds no policy, so alpha -> 0 and pi_alpha -> the greedy policy.
+alphas_slack = dual_descent(Q_exact, -0.5, steps=100)
+pi_slack = tabular.soft_policy_improvement(Q_exact, alphas_slack[-1])
+print(f"slack:  alpha after 100 steps below 1e-20: {alphas_slack[-1] < 1e-20}")
+assert np.all(np.diff(alphas_slack) < 0) and alphas_slack[-1] < 1e-20  # alpha -> 0
+assert np.allclose(pi_slack, tabular.greedy_policy(Q_exact))  # the unconstrained optimum
+assert alphas_slack[-1] * (boltzmann_entropy(Q_exact, alphas_slack[-1]) + 0.5) < 1e-20  # slackness
+
+# %%
+alpha_grid = np.logspace(-2, 1, 200)
+fig, (ax_g, ax_d) = plt.subplots(1, 2, figsize=(11, 3.5))
+ax_g.plot(alpha_grid, [dual_function(Q_exact, a, 0.6) for a in alpha_grid])
+ax_g.axvline(alpha_root, color="gray", ls="--", lw=1, label=r"$\alpha^\star$ (root of $g'$)")
+ax_g.axhline(primal_value, color="C1", ls=":", lw=1, label="constrained optimum")
+ax_g.set(xscale="log", xlabel=r"$\alpha$", ylabel=r"$g(\alpha)$", title="Dual function, target 0.6")
+ax_g.legend()
+ax_d.semilogy(alphas_tight, label="target 0.6 (tight)")
+ax_d.semilogy(alphas_slack, label="target -0.5 (slack)")
+ax_d.set(xlabel="dual descent step", ylabel=r"$\alpha$", title="Dual descent on log α")
+ax_d.legend()
+fig.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Now the same with what SAC has: the learned critic of section 4 and learned logits. We
+# alternate one actor step (with the current $\alpha$, detached) and one temperature step, with
+# `temperature_loss` and Adam on $\log\alpha$, keeping the critic fixed, for
+# $\bar{\mathcal H} = 0.6$ nats.
 #
 # At the fixed point the actor is $\operatorname{softmax}(Q/\alpha^\star)$ and its mean entropy is
-# $\bar{\mathcal H}$; we can find $\alpha^\star$ independently by solving
+# $\bar{\mathcal H}$; we find $\alpha^\star$ independently by solving
 # $\operatorname{mean}_s \mathcal{H}\big(\operatorname{softmax}(Q(s,\cdot)/\alpha)\big) =
-# \bar{\mathcal H}$ for $\alpha$ with a root finder.
+# \bar{\mathcal H}$ for $\alpha$ with a root finder, the root of $g'$ above.
 
 # %% tolerance={"abs": 2e-05}
 TARGET_ENTROPY = 0.6
@@ -988,7 +1117,16 @@ quiz = Quiz(
             ],
         ),
     ]
-    + bank_quiz(ids=["vn-loss", "vn-why-dropped", "tq-bias-sign", "tn-ema"]).questions,
+    + bank_quiz(
+        ids=[
+            "vn-loss",
+            "vn-why-dropped",
+            "tq-bias-sign",
+            "tn-ema",
+            "temp-dual-multiplier",
+            "temp-dual-slack",
+        ]
+    ).questions,
     title="Notebook 03: soft Bellman critics",
 )
 quiz.show()
