@@ -289,7 +289,11 @@ class ActionBounds:
     Σ log 0.4 = 17 · log 0.4 ≈ −15.58 nats: the same policy has 15.58 nats *less* entropy when
     measured in env units. **minisac tunes α against the entropy of the [−1, 1] action**, so the
     usual target entropy ``−d`` means the same thing for every environment regardless of its
-    bounds (SB3 and CleanRL do the same by rescaling the action space to [−1, 1]).
+    bounds. Stable-Baselines3 (2.9) does the same: its squashed Gaussian's log-probability is
+    computed in [−1, 1] (``common/distributions.py``) and actions are rescaled only to step the
+    environment (``common/off_policy_algorithm.py``). CleanRL's ``sac_continuous_action.py``
+    does not: it subtracts ``log(action_scale · (1 − y²))``, the environment-unit density
+    (notebook 01).
 
     Args:
         low, high: 1-D arrays or tensors of equal shape ``(d,)`` with finite entries and

@@ -71,11 +71,16 @@ class GaussianActor(nn.Module):
 
         log σ = log_std_min + ½ (log_std_max − log_std_min) (tanh(r) + 1)
 
-    (as in CleanRL's SAC; Spinning Up instead clamps to [−20, 2], which has zero gradient
-    outside the range). Why bound at all: a tiny σ makes ``log π ≈ −log σ`` explode (and with it
-    the actor and temperature losses); a huge σ puts almost all mass where tanh saturates, so
-    actions become ±1 and the gradient through tanh vanishes. With the defaults
-    (−5, 2) σ ∈ [0.0067, 7.39].
+    (as in CleanRL's SAC, ``cleanrl/sac_continuous_action.py``, range [−5, 2];
+    Stable-Baselines3 2.9 instead clamps to [−20, 2], ``stable_baselines3/sac/policies.py``,
+    which has zero gradient outside the range). Why bound at all: it is a numerical guard, not
+    part of SAC's objective. The loss does not reward a tiny σ, it penalises one (its term
+    ``α log π ≈ −α log σ`` grows as σ shrinks), but an unconstrained head can still produce
+    extreme values: a σ far below the size of μ makes ``μ + σ ε`` round to μ in float32, so no
+    gradient from the critic reaches log σ through the sample; ``exp`` of a log σ above about
+    88.7 overflows float32; and a huge σ puts almost all mass where tanh saturates, so actions
+    become ±1 and the gradient through tanh vanishes. With the defaults (−5, 2)
+    σ ∈ [0.0067, 7.39].
 
     Args:
         obs_dim, act_dim: sizes of observation and action.

@@ -5,7 +5,9 @@ Conventions: actions live in [-1, 1] (the trainer maps them to env units with
 
     Q(s, a) = r + γ (1 − terminated) V(s'),   V(s') = min_i Q̄_i(s', a') − α log π(a'|s'),  a' ~ π
 
-One update, in this order (Algorithm 1 of the SAC paper, as in Stable-Baselines3):
+One update, in this order (Algorithm 1 of Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and
+Applications"; Stable-Baselines3 2.9 steps the temperature first, before the critic:
+``stable_baselines3/sac/sac.py``, ``SAC.train``):
 
     1. critic:      minimise ½ Σ_i mean (Q_i(s, a) − y)²                 (minisac.losses.critic_loss)
     2. actor:       minimise mean[α log π(ã|s) − min_i Q_i(s, ã)], ã = tanh(μ + σ ε)

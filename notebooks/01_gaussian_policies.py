@@ -582,7 +582,10 @@ print(
 # **minisac tunes against the entropy in $[-1,1]$ units**, so $-17$ means the same spread for
 # every environment, whatever its bounds. Stable-Baselines3 does the same: its SAC computes
 # $\log\pi$ of the squashed Gaussian in $[-1,1]$ and rescales actions only to step the
-# environment (`stable_baselines3/sac/sac.py`). CleanRL does not: its
+# environment (version 2.9: `SquashedDiagGaussianDistribution.log_prob` in
+# `stable_baselines3/common/distributions.py`, and `_sample_action` in
+# `stable_baselines3/common/off_policy_algorithm.py`, which stores the [−1, 1] action in the
+# buffer and unscales it for `env.step`). CleanRL does not: its
 # `cleanrl/sac_continuous_action.py` (commit `004f8a0`) subtracts
 # `log(action_scale * (1 - y²) + 1e-6)` from the Gaussian log-density, which is the log-density
 # of the action in the environment's units, and targets $-d$ with it. That is the case this cell

@@ -637,8 +637,11 @@ print(
 # $V(s) = \mathbb E_{a\sim\pi(\cdot\mid s)}\big[\min_i Q_i(s, a) - \alpha\log\pi(a\mid s)\big]$,
 # estimated with 16 sampled actions per position (seeded), again with the ball at rest.
 # With $\gamma = 0.99$ and a reward of 1 per step at the goal, a state from which the goal is
-# reached in $n$ steps and then held has $V \approx \gamma^n/(1-\gamma)$: at most 100, and
-# smaller the longer the way.
+# reached in $n$ steps and then held has a reward part of $V$ of about $\gamma^n/(1-\gamma)$, at
+# most 100, and smaller the longer the way. The soft value adds the discounted entropy bonus
+# $\alpha\,\mathcal H$: the entropy of a squashed 2-D Gaussian is at most $2\log 2$ (uniform on
+# $[-1,1]^2$) and unbounded below, so $V \le (1 + 2\alpha\log 2)/(1-\gamma)$, barely above 100
+# at the final $\alpha \approx 0.01$, and a narrow policy's negative entropy pulls $V$ down.
 
 
 # %%

@@ -83,11 +83,14 @@ check.check_to_env_bounds(to_env_bounds)
 # state (unlike PPO's state-independent log σ parameter): SAC's entropy bonus wants the policy to
 # be broad where it is unsure and narrow where it knows.
 #
-# **Clamp** $\log\sigma$ to `[LOG_STD_MIN, LOG_STD_MAX]` (`torch.clamp`). Why: $\log\pi \approx
-# -\log\sigma$, so a $\sigma$ that collapses towards 0 makes $\log\pi$ (and the actor and
-# temperature losses) explode; a huge $\sigma$ puts almost all mass where tanh saturates, so every
-# action is ±1 and the gradient through tanh vanishes; and $\exp$ of an unbounded head output
-# overflows to inf. (A smooth squash into the same range also passes.)
+# **Clamp** $\log\sigma$ to `[LOG_STD_MIN, LOG_STD_MAX]` (`torch.clamp`). Why: it is a
+# numerical guard, not part of SAC's objective. The loss does not reward a collapsing $\sigma$, it
+# penalises one ($\alpha\log\pi \approx -\alpha\log\sigma$ grows as $\sigma$ shrinks), but the
+# head's output is unconstrained: a $\sigma$ far below the size of $\mu$ makes $\mu + \sigma\epsilon$
+# round to $\mu$ in float32, so no gradient from the critic reaches $\log\sigma$ through the
+# sample; a huge $\sigma$ puts almost all mass where tanh saturates, so every action is ±1 and the
+# gradient through tanh vanishes; and $\exp$ of a head output above about 88.7 overflows float32
+# to inf. (A smooth squash into the same range also passes.)
 #
 # `mean_and_log_std(obs)` returns both, each `(B, act_dim)`; `forward(obs)` returns the policy
 # `TanhNormal(mean, log_std.exp())` from `minisac.distributions` (you wrote its pieces in exercise

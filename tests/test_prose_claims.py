@@ -161,3 +161,18 @@ def test_capstone_settings_are_the_shipped_pendulum_runs():
         1000,
     )
     assert stage4.CAPSTONE_STEPS == 6000
+
+
+def test_squashed_gaussian_entropy_is_at_most_log_2_per_dimension():
+    """nb04 (what bounds V): a squashed Gaussian's entropy on [-1, 1]^d is below d log 2, the
+    uniform density's; a narrow one's is negative."""
+    from minisac.distributions import TanhNormal
+
+    torch.manual_seed(0)
+    for loc, scale in [(0.0, 0.8), (0.0, 1.0), (0.3, 2.0), (0.0, 0.05)]:
+        policy = TanhNormal(torch.full((2,), loc), torch.full((2,), scale))
+        _, log_prob = policy.rsample_with_log_prob((200_000,))
+        entropy = -log_prob.mean().item()
+        standard_error = log_prob.std().item() / math.sqrt(200_000)
+        assert entropy < 2 * math.log(2) + 4 * standard_error
+    assert entropy < 0  # the narrow one (scale 0.05)
