@@ -143,8 +143,9 @@ print("torso height z = obs[0]:", round(float(obs[0]), 3), "m")
 # %% [markdown]
 # ### The action, its bounds, and what they do to the entropy
 #
-# The action is 17 motor torques, each in $[-0.4, 0.4]$ (a gear of 100 turns that into up to
-# 40 N m). minisac's actor samples $a = \tanh(u)$, $u \sim \mathcal N(\mu(s), \sigma(s)^2)$, in
+# The action is 17 motor controls, each in $[-0.4, 0.4]$; each motor's gear turns its control
+# into a joint torque (gears 25 for the arms, 100 to 300 for the abdomen and legs in gymnasium
+# 1.4.0's `envs/mujoco/assets/humanoidstandup.xml`, so up to 10 to 120 N m). minisac's actor samples $a = \tanh(u)$, $u \sim \mathcal N(\mu(s), \sigma(s)^2)$, in
 # $[-1,1]^{17}$, with the stable log-density of notebook 01,
 #
 # $$\log\pi(a\mid s) = \sum_{j=1}^{17}\Big[\log\mathcal N(u_j;\mu_j,\sigma_j^2) - \log\big(1-\tanh^2 u_j\big)\Big],$$
@@ -513,8 +514,8 @@ display(
 #   torques from saturated outputs. Learning first *removes* that saturation (α starts at 1 and
 #   rewards spread-out actions), so early training returns can dip before they climb.
 # * **One seed, five evaluation episodes.** The error bars are the spread of five episodes of
-#   one agent, not a confidence interval over training runs; SAC results on this task vary
-#   noticeably between seeds.
+#   one agent, not a confidence interval over training runs; how much SAC's results on this
+#   task vary between seeds, one seed cannot say.
 # * **Return is height.** By the formula of section 1, a return of $1.56\cdot10^{5}$ means an
 #   average torso height of about 0.46 m over the episode. A
 #   humanoid standing upright would score near $4.7\cdot10^5$; the frames in section 3 show what
@@ -855,7 +856,8 @@ for start, end in zip(bounds[:-1], bounds[1:]):
 # Those hours are for the machine the run was trained on, 2 cores, and they depend on what else
 # it was doing: up to step 140 000 it was shared with other training runs and the run used one torch thread; the resumed run from 140 000 had it mostly to itself (a few short test jobs ran beside it) and two torch threads (`--threads 2`). Nearly all of the time goes into the update (actor, twin critic and target, forward
 # and backward on a batch of 256, once per environment step); a MuJoCo step of this humanoid
-# costs well under a millisecond on one core.
+# costs under a millisecond of CPU (0.78 ms against 27.4 ms for the update in the README's
+# step breakdown, `bench/results_breakdown_shared_default.json`).
 #
 # **A GPU.** `python -m minisac train ... --device cuda` puts the networks, the batches and the
 # optimisers on the GPU; the environment stays on the CPU, and the replay buffer stays in host

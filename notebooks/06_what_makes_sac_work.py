@@ -23,9 +23,9 @@
 # episodes every 1000 steps, and the agent kept every 1000 steps (`snapshots/`), so we can go
 # back and question the critic and the policy at any point of training. Pendulum is cheap enough
 # for that, but too easy to show what the ingredients are *for*: its reward is dense and the
-# random warm-up already visits much of its state space. On Pendulum, $\alpha = 0$ learns as
-# well as the automatic temperature and one critic cannot be told from two. That is a finding
-# about Pendulum, not about SAC.
+# random warm-up already visits much of its state space. On Pendulum, with three seeds, these
+# runs cannot tell $\alpha = 0$ from the automatic temperature on the return, nor one critic
+# from two. That is a finding about Pendulum (and three seeds), not about SAC.
 #
 # **Second, where each ingredient should matter, with 5 seeds per setting and a confidence
 # interval on every comparison it draws a conclusion from**: entropy and exploration on the sparse-reward PointMaze of
@@ -141,6 +141,14 @@ def shown(x, digits=3):
     return significant(digits)(x).replace("-", "−")
 
 
+def every_seed_below(x, y):
+    # Whether every seed of setting x scored below every seed of setting y. With three seeds
+    # against three this is the strongest ordering the data can show: if the setting made no
+    # difference, it would happen by chance with probability 1/20 (one-sided exact permutation
+    # test: 1 of the C(6, 3) = 20 ways to split six runs into two groups of three).
+    return bool(np.max(x) < np.min(y))
+
+
 def with_interval(ci, digits=2):
     # "0.62 [0.41, 0.80]": a mean over seeds and its 95 % bootstrap interval (from shipped files)
     mean, low, high = ci
@@ -226,22 +234,27 @@ print("ranked by late return:", ranking)
 
 # %%
 late = {a: late_by_alpha[a].mean() for a in ALPHAS}
-assert late[0.0] >= late["auto"]  # "alpha = 0 does at least as well as the automatic one"
-assert ranking[-1] == 1.0  # "alpha = 1 is the worst"
+ordered_pairs = [
+    (a, b) for a in ALPHAS for b in ALPHAS if every_seed_below(late_by_alpha[a], late_by_alpha[b])
+]
+assert late[0.0] >= late["auto"]  # "alpha = 0's mean is not below the automatic one's"
+assert ordered_pairs == []  # "no temperature's seeds all lie below another's": no ranking
 display(
     Markdown(
-        "Ranked by the late return (the mean of the evaluations at steps 6000–8000), the "
-        "temperatures come out as "
+        "By the late return (the mean of the evaluations at steps 6000–8000), the temperatures' "
+        "means come out as "
         + ", ".join(f"`{a}` ({shown(late[a])})" for a in ranking)
-        + ". On this small, dense-reward task **no entropy bonus at all does not hurt** the "
-        r"return — $\alpha = 0$ does at least as well as the automatic temperature within these "
-        "seeds. Folklore says the bonus is needed to explore; Pendulum's reward is dense and its "
-        "1000 random warm-up steps already visit a good part of the state space, so there is "
-        r"little left to discover (section 1.4 measures it). $\alpha = 1$ is the worst. Near the "
-        "top the reward for holding still is about 0, so the bonus of up to 0.69 per step for "
-        "randomness is no longer small next to it: the soft objective tolerates a sloppier hold "
-        "(section 1.2 shows that its policy is the most random of the five). Section 1.6 asks "
-        "the same question on a task where exploring is the hard part."
+        + ". With three seeds per temperature that order is inside the noise: for no two "
+        "temperatures do all three seeds of one lie below all three of the other, the only "
+        "pattern that three seeds against three could show at the 5 % level (probability 1/20 "
+        "by chance). So **these runs cannot rank the temperatures** on the return. What they do "
+        r"show is that $\alpha = 0$ learns the task: its mean is not below the automatic "
+        "temperature's, and its seeds interleave with those of every other temperature. On this "
+        "small, dense-reward task the entropy bonus is not needed to learn. Folklore says the "
+        "bonus is needed to explore; Pendulum's reward is dense and its 1000 random warm-up steps "
+        "already visit a good part of the state space, so there is little left to discover "
+        "(section 1.4 measures it). Section 1.6 asks the same question on a task where exploring "
+        "is the hard part."
     )
 )
 
@@ -540,9 +553,12 @@ margin = 3 * COVERAGE_STEP  # every comparison below holds by more than this
 assert all(coverage[a][:, -1].mean() < early_cover[a] - margin for a in ALPHAS)  # "falls"
 assert max(mean_cover.values()) < RANDOM_COVERAGE - margin  # "no learned policy covers as much"
 assert all(mean_cover[a] > mean_cover[0.0] + margin for a in ALPHAS if a != 0.0)  # "the least"
-for shares in (mean_cover, early_cover):  # the two rankings in the text cannot swap neighbours
+for shares in (mean_cover, early_cover):  # the two orders in the text cannot swap neighbours
     ranked = sorted(shares.values())
     assert min(np.diff(ranked)) > margin
+seed_cover = {a: coverage[a].mean(axis=1) for a in ALPHAS}  # per seed, over the snapshots
+zero_below = [a for a in ALPHAS if a != 0.0 and every_seed_below(seed_cover[0.0], seed_cover[a])]
+assert zero_below == ["auto", 0.05, 0.2, 1.0]  # "every alpha = 0 seed covers less than every ..."
 
 
 def cover(x):
@@ -565,9 +581,18 @@ display(
         "therefore measures exploration and (lack of) competence at once; a fair comparison is "
         "at the same snapshot, early. No learned policy covers as much as the uniform random "
         "warm-up: the 1000 random steps every run starts with are already the most exploratory "
-        r"data it gets. $\alpha = 0$ covers the least, so the folklore holds in its direction: "
-        "without an entropy bonus the stochastic policy collapses and explores less. It did not "
-        "cost return here (section 1.1), because Pendulum has nothing hidden to find."
+        r"data it gets. $\alpha = 0$ has the lowest mean coverage; every one of its seeds covers "
+        "less than every seed of "
+        + (", ".join(f"`{a}`" for a in zero_below) if zero_below else "no other temperature")
+        + " (with three seeds against three, the 5 % level: 1/20 by chance), "
+        + (
+            "so against those the data show the folklore's direction: without an entropy bonus "
+            "the stochastic policy collapses and explores less. "
+            if zero_below
+            else "so the data cannot confirm the folklore's direction here. "
+        )
+        + "Lower coverage did not cost return here (section 1.1): Pendulum has nothing hidden "
+        "to find."
     )
 )
 
@@ -671,7 +696,13 @@ margin = 2 * ROBUST_SPREAD  # g = 10 hardly moves (< 0.001), so a drop moves as 
 assert min(np.diff(sorted(drop.values()))) > margin  # the ranking cannot swap neighbours
 assert all(abs(mean_return["auto"][c] - mean_return[0.0][c]) > margin for c in perturbed)
 assert wins == ["g=14", "noise 0.6"]  # "2 of the 4 perturbations": the evidence is mixed
-assert by_drop[-1] == 1.0  # "alpha = 1 loses the most"
+seed_drop = {
+    a: np.min([robust[a][c] for c in perturbed], axis=0) - robust[a]["g=10"] for a in ALPHAS
+}  # per seed: its largest drop
+drop_pairs = [
+    (a, b) for a in ALPHAS for b in ALPHAS if every_seed_below(seed_drop[a], seed_drop[b])
+]
+assert drop_pairs == [(1.0, "auto")]  # the one pair whose seeds do not overlap
 
 
 def lost(x):
@@ -680,15 +711,27 @@ def lost(x):
 
 display(
     Markdown(
-        "Ranked by how little they lose under their hardest perturbation (the largest drop from "
+        "Ordered by how little they lose on average under their hardest perturbation (the "
+        "largest drop from "
         "$g = 10$, to two significant figures), the temperatures come out as "
         + ", ".join(f"`{a}` ({lost(drop[a])})" for a in by_drop)
         + ". Head to head, the automatic temperature's policies beat those trained without an "
         f"entropy bonus under {len(wins)} of the {len(perturbed)} perturbations "
         f"({', '.join(wins)}). The evidence is mixed: some perturbations favour the entropy "
-        r"bonus, others do not. The most random policy, $\alpha = 1$, loses the most: "
-        "robustness does not grow with the temperature. With three seeds and five episodes per "
-        "condition, read all of this as a weak signal."
+        "bonus, others do not. And the order of the means is not a ranking: "
+        + (
+            "for no two temperatures does every seed of one lose more than every seed of the "
+            "other (the 5 % pattern for three seeds against three), so "
+            if not drop_pairs
+            else "only for "
+            + ", ".join(f"`{a}` against `{b}`" for a, b in drop_pairs)
+            + " does every seed of the first lose more than every seed of the second (the 5 % "
+            "pattern for three seeds against three, before any correction for the "
+            f"{len(ALPHAS) * (len(ALPHAS) - 1) // 2} pairs compared), and otherwise "
+        )
+        + "**these runs cannot tell whether the entropy bonus makes the policies more robust**. "
+        "With three seeds and five episodes per condition, read all of this as a description "
+        "of these runs."
     )
 )
 

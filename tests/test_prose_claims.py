@@ -176,3 +176,27 @@ def test_squashed_gaussian_entropy_is_at_most_log_2_per_dimension():
         standard_error = log_prob.std().item() / math.sqrt(200_000)
         assert entropy < 2 * math.log(2) + 4 * standard_error
     assert entropy < 0  # the narrow one (scale 0.05)
+
+
+def test_humanoidstandup_motor_gears():
+    """nb05: gears 25 (arms) and 100 to 300 (abdomen, legs), so controls of 0.4 give 10-120 N m."""
+    import xml.etree.ElementTree as ET
+
+    xml = Path(gym.__file__).parent / "envs" / "mujoco" / "assets" / "humanoidstandup.xml"
+    motors = ET.parse(xml).getroot().find("actuator").iter("motor")
+    gears = {m.get("joint"): float(m.get("gear")) for m in motors}
+    assert len(gears) == 17
+    assert {g for j, g in gears.items() if "shoulder" in j or "elbow" in j} == {25.0}
+    assert {g for j, g in gears.items() if not ("shoulder" in j or "elbow" in j)} == {100, 200, 300}
+    assert (0.4 * min(gears.values()), 0.4 * max(gears.values())) == (10.0, 120.0)
+
+
+def test_mujoco_step_is_under_a_millisecond_in_the_shipped_breakdown():
+    """nb05: 0.78 ms of CPU per environment step against 27.4 ms per update (medians of two runs)."""
+    import json
+
+    runs = json.loads((ROOT / "bench" / "results_breakdown_shared_default.json").read_text())
+    mine = [r for r in runs["breakdown_runs"] if r["library"] == "minisac"]
+    env_ms = float(np.median([r["cpu_ms"]["env_step"] for r in mine]))
+    update_ms = float(np.median([r["cpu_ms"]["update"] for r in mine]))
+    assert len(mine) == 2 and (round(env_ms, 2), round(update_ms, 1)) == (0.78, 27.4)
