@@ -370,10 +370,12 @@ assert fast["worst"] > 1.5 * fast["mean"] and default["worst"] < 1.4 * default["
 # * **$\tau = 0.0005$** is smoother still and ten times slower again: far too slow for this
 #   budget.
 #
-# SAC runs for a million steps, so its default $\tau = 0.005$ pays little for the speed it loses
-# and gains stability in large networks, where a target that moves with every step can make the
-# regression chase itself. On this tiny problem a faster $\tau = 0.02$ (sections 1 and 6) is a
-# good compromise.
+# A full SAC run is hundreds of thousands of steps or more (the shipped HumanoidStandup run of
+# notebook 05: 300 000), so its default $\tau = 0.005$ pays little for the speed it loses, and
+# with larger networks a target that moves with every step can make the regression chase itself:
+# notebook 06 measures that on Hopper, where without a target network the critic's Q exceeds the
+# Monte-Carlo return by thousands. On this tiny problem a faster $\tau = 0.02$ (sections 1 and
+# 6) is a good compromise.
 
 # %% [markdown]
 # ## 3. Q-function stability: overestimation and clipped double-Q

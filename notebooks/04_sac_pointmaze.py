@@ -263,8 +263,9 @@ print(
 
 # %% [markdown]
 # Random play does touch the goal in some episodes: the ball drifts a fair way in 300 steps, and
-# some goals are drawn not far from the start (the successful episodes started a little closer to
-# their goals, on average). But fewer than 3 % of its transitions carry a reward. A critic trained on zeros
+# some goals are drawn not far from the start (here the 4 successful episodes had started a
+# little closer to their goals on average than the 16 others, 1.5 against 1.84: too few
+# episodes to say more). But fewer than 3 % of its transitions carry a reward. A critic trained on zeros
 # learns $Q \approx 0$ everywhere (plus the entropy bonus, which is the same in every direction),
 # and the actor then has no gradient that points anywhere in particular. Two things rescue
 # learning:
