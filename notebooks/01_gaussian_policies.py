@@ -838,8 +838,10 @@ slider(draw_alpha, name="alpha", values=ALPHAS, value=0.2)
 #   broad peak at every $\alpha\le0.2$. It does so even at $\alpha=0.02$, where the narrow
 #   peak holds all the mass (KL 8.79 against 0.00). The actor follows the local slope of
 #   its loss, and a unimodal actor can represent only one peak at a time. That is a real
-#   limitation of SAC's Gaussian policies (soft Q-learning used an energy-based sampler to
-#   keep several). The entropy term keeps the chosen peak wide, and a wide policy keeps
+#   limitation of SAC's Gaussian policies (soft Q-learning, Haarnoja et al., 2017,
+#   "Reinforcement Learning with Deep Energy-Based Policies", ICML, Section 3.3, sampled from
+#   an energy-based policy with a network trained by amortised Stein variational gradient
+#   descent, which can keep several). The entropy term keeps the chosen peak wide, and a wide policy keeps
 #   exploring while $Q$ changes during learning.
 
 # %% [markdown]

@@ -163,8 +163,9 @@ plt.show()
 # V^\pi(s) = \sum_a \pi(a \mid s) \big[Q^\pi(s, a) - \alpha \log \pi(a \mid s)\big]
 #  = \mathbb{E}_{a\sim\pi}[Q^\pi(s,a)] + \alpha\,\mathcal{H}(\pi(\cdot\mid s)).$$
 #
-# This is the convention of Haarnoja et al. (2018), used everywhere in this course and in SAC's
-# losses: **$Q^\pi(s, a)$ does not contain the entropy of the current step**. Once the action $a$
+# This is the convention of Haarnoja et al. (2018, Section 4.1, Eqs. 2 and 3), used everywhere in
+# this course and in SAC's losses: **$Q^\pi(s, a)$ does not contain the entropy of the current
+# step**. Once the action $a$
 # is given, there is no choice left in state $s$; the entropy bonus of $s$ is counted in $V^\pi(s)$,
 # and the bonuses of later states reach $Q^\pi(s,a)$ through $V^\pi(s')$. (Some texts put the
 # current step's entropy inside $Q$; their numbers differ from ours by exactly that term.)
