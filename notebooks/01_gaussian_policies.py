@@ -774,6 +774,46 @@ for i, alpha in enumerate(ALPHAS):
     cells = [f"mode {m:+.2f}, KL {kl:5.2f}" for m, kl in zip(modes, kls, strict=True)]
     print(f"{alpha:5.2f} {mass_right:10.2f}" + "".join(f" | {c:>20s}" for c in cells))
 
+
+# %%
+# The claims of "What the fits show" below, with margins far wider than the fits' drift between
+# CPUs (the table's last digit).
+def fit_mode(alpha, label):
+    i, labels = ALPHAS.index(alpha), list(STARTS)
+    if label == "forward KL fit":
+        return math.tanh(forward_loc[i].item())
+    return math.tanh(loc[i * n_start + labels.index(label)].item())
+
+
+def fit_kl(alpha, label):
+    return fits[alpha][label][1]
+
+
+def best_fit(alpha):  # the reverse-KL fit with the lowest KL
+    return min(STARTS, key=lambda label: fit_kl(alpha, label))
+
+
+def left_share(alpha):  # the share of p_alpha on the broad left peak
+    p, _ = boltzmann(alpha)
+    return 1.0 - float(p[grid > 0.1].sum() * da)
+
+
+# forward against reverse at alpha = 0.1 ("4.64 against 0.39")
+assert fit_kl(0.1, "forward KL fit") > 10 * fit_kl(0.1, best_fit(0.1))
+assert all(fit_mode(a, best_fit(a)) > 0.5 for a in (0.02, 0.05, 0.1))  # the narrow peak wins
+assert 0.5 < left_share(0.2) < 0.6 and fit_mode(0.2, best_fit(0.2)) < -0.3  # the broad one wins
+assert fit_kl(0.2, "starts in the right peak") > fit_kl(0.2, best_fit(0.2)) + 0.1
+assert abs(fit_mode(0.3, best_fit(0.3))) < 0.2  # from alpha = 0.3 the best fit spreads over both
+for a in (0.5, 1.0):  # ... and for alpha >= 0.5 all fits are the same broad distribution
+    assert max(abs(fit_mode(a, label)) for label in STARTS) < 0.15
+    assert (
+        max(fit_kl(a, label) for label in STARTS) - min(fit_kl(a, label) for label in STARTS) < 0.02
+    )
+# gradient descent keeps the peak it finds: broad at 0 slides into the broad peak at alpha <= 0.2
+assert all(fit_mode(a, "starts broad at 0") < -0.3 for a in (0.02, 0.05, 0.1, 0.2))
+assert fit_kl(0.02, "starts in the right peak") < 0.01 and fit_kl(0.02, "starts broad at 0") > 5
+
+
 # %%
 FIT_STYLES = {
     "starts in the left peak": dict(color="C3", lw=2),
