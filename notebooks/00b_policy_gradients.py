@@ -296,7 +296,7 @@ assert np.all(np.diff(curve) > 0) and J_opt - curve[-1] < 0.05 * (J_opt - curve[
 # weights themselves, about $(\mathbb{E}[w^2] - 1)\,J^2$, which is enormous here because every
 # reward is positive and $J \approx 5$ is large next to the spread of $R$. (Add a constant to
 # every reward and $\hat J_{\text{SN}}$ moves by exactly that constant times $\sum_t\gamma^t$,
-# its variance unchanged; the plain estimate's variance grows.)
+# its variance unchanged; the plain estimate's variance grows like the square of the constant.)
 #
 # We move the target away from the behaviour policy, $\pi_\lambda =
 # \mathrm{softmax}(\theta + \lambda\,\Delta)$ for one fixed random direction $\Delta$, and
