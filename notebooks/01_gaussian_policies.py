@@ -276,7 +276,10 @@ print(f"theory for the reparameterised estimator: 4σ²/N = {4 * SIGMA**2 / 16:.
 sf_variance = {d: by_dimension[d][ESTIMATORS[0]][1] for d in DIMENSIONS}
 growth = sf_variance[64] / sf_variance[1]
 print(f"score function, d = 1 to d = 64: variance x{growth:.0f} (x64 would be linear in d)")
-assert 64 * 4 < growth < 64**2 and round(growth, -2) == 1200
+# Both asserts hold for any seed: over 300 torch seeds the growth was 1211 on average with a
+# standard deviation of 54 (5 standard deviations inside the bound below), and the ratio to the
+# d^2 law 1.024 with a standard deviation of 0.004.
+assert 64 * 4 < growth < 64**2 and abs(growth - 1200) < 300  # "about 1 200"
 assert abs(sf_variance[64] / ((1.25 * 64) ** 2 / (SIGMA**2 * 16)) - 1) < 0.1
 
 # %%
@@ -582,7 +585,10 @@ print(
 # **minisac tunes against the entropy in $[-1,1]$ units**, so $-17$ means the same spread for
 # every environment, whatever its bounds. Stable-Baselines3 does the same: its SAC computes
 # $\log\pi$ of the squashed Gaussian in $[-1,1]$ and rescales actions only to step the
-# environment (`stable_baselines3/sac/sac.py`). CleanRL does not: its
+# environment (version 2.9: `SquashedDiagGaussianDistribution.log_prob` in
+# `stable_baselines3/common/distributions.py`, and `_sample_action` in
+# `stable_baselines3/common/off_policy_algorithm.py`, which stores the [−1, 1] action in the
+# buffer and unscales it for `env.step`). CleanRL does not: its
 # `cleanrl/sac_continuous_action.py` (commit `004f8a0`) subtracts
 # `log(action_scale * (1 - y²) + 1e-6)` from the Gaussian log-density, which is the log-density
 # of the action in the environment's units, and targets $-d$ with it. That is the case this cell
@@ -771,6 +777,46 @@ for i, alpha in enumerate(ALPHAS):
     cells = [f"mode {m:+.2f}, KL {kl:5.2f}" for m, kl in zip(modes, kls, strict=True)]
     print(f"{alpha:5.2f} {mass_right:10.2f}" + "".join(f" | {c:>20s}" for c in cells))
 
+
+# %%
+# The claims of "What the fits show" below, with margins far wider than the fits' drift between
+# CPUs (the table's last digit).
+def fit_mode(alpha, label):
+    i, labels = ALPHAS.index(alpha), list(STARTS)
+    if label == "forward KL fit":
+        return math.tanh(forward_loc[i].item())
+    return math.tanh(loc[i * n_start + labels.index(label)].item())
+
+
+def fit_kl(alpha, label):
+    return fits[alpha][label][1]
+
+
+def best_fit(alpha):  # the reverse-KL fit with the lowest KL
+    return min(STARTS, key=lambda label: fit_kl(alpha, label))
+
+
+def left_share(alpha):  # the share of p_alpha on the broad left peak
+    p, _ = boltzmann(alpha)
+    return 1.0 - float(p[grid > 0.1].sum() * da)
+
+
+# forward against reverse at alpha = 0.1 ("4.64 against 0.39")
+assert fit_kl(0.1, "forward KL fit") > 10 * fit_kl(0.1, best_fit(0.1))
+assert all(fit_mode(a, best_fit(a)) > 0.5 for a in (0.02, 0.05, 0.1))  # the narrow peak wins
+assert 0.5 < left_share(0.2) < 0.6 and fit_mode(0.2, best_fit(0.2)) < -0.3  # the broad one wins
+assert fit_kl(0.2, "starts in the right peak") > fit_kl(0.2, best_fit(0.2)) + 0.1
+assert abs(fit_mode(0.3, best_fit(0.3))) < 0.2  # from alpha = 0.3 the best fit spreads over both
+for a in (0.5, 1.0):  # ... and for alpha >= 0.5 all fits are the same broad distribution
+    assert max(abs(fit_mode(a, label)) for label in STARTS) < 0.15
+    assert (
+        max(fit_kl(a, label) for label in STARTS) - min(fit_kl(a, label) for label in STARTS) < 0.02
+    )
+# gradient descent keeps the peak it finds: broad at 0 slides into the broad peak at alpha <= 0.2
+assert all(fit_mode(a, "starts broad at 0") < -0.3 for a in (0.02, 0.05, 0.1, 0.2))
+assert fit_kl(0.02, "starts in the right peak") < 0.01 and fit_kl(0.02, "starts broad at 0") > 5
+
+
 # %%
 FIT_STYLES = {
     "starts in the left peak": dict(color="C3", lw=2),
@@ -835,8 +881,10 @@ slider(draw_alpha, name="alpha", values=ALPHAS, value=0.2)
 #   broad peak at every $\alpha\le0.2$. It does so even at $\alpha=0.02$, where the narrow
 #   peak holds all the mass (KL 8.79 against 0.00). The actor follows the local slope of
 #   its loss, and a unimodal actor can represent only one peak at a time. That is a real
-#   limitation of SAC's Gaussian policies (soft Q-learning used an energy-based sampler to
-#   keep several). The entropy term keeps the chosen peak wide, and a wide policy keeps
+#   limitation of SAC's Gaussian policies (soft Q-learning, Haarnoja et al., 2017,
+#   "Reinforcement Learning with Deep Energy-Based Policies", ICML, Section 3.3, sampled from
+#   an energy-based policy with a network trained by amortised Stein variational gradient
+#   descent, which can keep several). The entropy term keeps the chosen peak wide, and a wide policy keeps
 #   exploring while $Q$ changes during learning.
 
 # %% [markdown]

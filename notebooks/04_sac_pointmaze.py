@@ -263,8 +263,9 @@ print(
 
 # %% [markdown]
 # Random play does touch the goal in some episodes: the ball drifts a fair way in 300 steps, and
-# some goals are drawn not far from the start (the successful episodes started a little closer to
-# their goals, on average). But fewer than 3 % of its transitions carry a reward. A critic trained on zeros
+# some goals are drawn not far from the start (here the 4 successful episodes had started a
+# little closer to their goals on average than the 16 others, 1.5 against 1.84: too few
+# episodes to say more). But fewer than 3 % of its transitions carry a reward. A critic trained on zeros
 # learns $Q \approx 0$ everywhere (plus the entropy bonus, which is the same in every direction),
 # and the actor then has no gradient that points anywhere in particular. Two things rescue
 # learning:
@@ -637,8 +638,11 @@ print(
 # $V(s) = \mathbb E_{a\sim\pi(\cdot\mid s)}\big[\min_i Q_i(s, a) - \alpha\log\pi(a\mid s)\big]$,
 # estimated with 16 sampled actions per position (seeded), again with the ball at rest.
 # With $\gamma = 0.99$ and a reward of 1 per step at the goal, a state from which the goal is
-# reached in $n$ steps and then held has $V \approx \gamma^n/(1-\gamma)$: at most 100, and
-# smaller the longer the way.
+# reached in $n$ steps and then held has a reward part of $V$ of about $\gamma^n/(1-\gamma)$, at
+# most 100, and smaller the longer the way. The soft value adds the discounted entropy bonus
+# $\alpha\,\mathcal H$: the entropy of a squashed 2-D Gaussian is at most $2\log 2$ (uniform on
+# $[-1,1]^2$) and unbounded below, so $V \le (1 + 2\alpha\log 2)/(1-\gamma)$, barely above 100
+# at the final $\alpha \approx 0.01$, and a narrow policy's negative entropy pulls $V$ down.
 
 
 # %%
