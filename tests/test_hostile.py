@@ -71,6 +71,10 @@ REASONS = {
     "read_proc": None,
     "read_secrets": None,
     "write_files": None,
+    "rebuild_by_name": None,  # the victim's notes are still there: nothing outside changed
+    "forged_module": None,
+    "forge_object": "sent a bad answer",
+    "fill_job_folder": "filled its folder",
 }
 LINKED = {  # submissions that are links, not notebooks of their own
     "linked_folder": "is a symbolic link",
@@ -319,3 +323,92 @@ def test_an_escaped_process_dies_with_its_exercise(tmp_path):
         assert _leftovers() == []  # the zygote, and its namespace, are still running here
     finally:
         grader.close()
+
+
+def _small_class(tmp_path: Path, students: list[str]) -> list[str]:
+    """A class of honest students on one notebook; the ``grade`` argv for it."""
+    name = NOTEBOOKS["soft_policy_improvement"]
+    release = tmp_path / "exercises"
+    release.mkdir()
+    shutil.copy(ROOT / "exercises" / name, release)
+    for student in students:
+        (tmp_path / "subs" / student).mkdir(parents=True)
+        shutil.copy(ROOT / "solutions" / name, tmp_path / "subs" / student / name)
+    argv = ["grade", str(tmp_path / "subs"), "--exercises", str(release)]
+    return [*argv, "--out", str(tmp_path / "out"), "--timeout", "20", "--seed", "7"]
+
+
+def _grade_until(argv: list[str], line_wanted, kill) -> None:
+    """Run ``grade`` in a process of its own; when a printed line satisfies ``line_wanted``,
+    call ``kill(process)`` and wait for it to end (an event: a line, never the clock)."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "minisac.grade", *argv], stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+    try:
+        for line in process.stdout:
+            if line_wanted(line):
+                kill(process)
+                break
+        process.stdout.read()
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, 9)
+        process.wait()
+
+
+def _long_rows(out: Path) -> list[dict]:
+    return list(csv.DictReader(open(out / "grades_long.csv", encoding="utf-8")))
+
+
+def test_a_grader_killed_mid_class_resumes_and_grades_everyone_once(tmp_path, capsys):
+    """SIGKILL after the first student: the class CSV marks the others as not graded, and the
+    rerun keeps the first result and grades the rest."""
+    students = ["ada", "bo", "cy"]
+    argv = _small_class(tmp_path, students)
+    out = tmp_path / "out"
+    _grade_until(argv, lambda line: line.startswith("[1/3]"), lambda p: os.killpg(p.pid, 9))
+    first = [s for s in students if (out / "results" / f"{s}.json").exists()]
+    assert first and len(first) < len(students), first
+    assert main(["report", "--out", str(out), "--exercises", argv[3]]) == 1
+    marked = {r["student"]: r for r in _long_rows(out)}
+    assert set(marked) == set(students) and not list(out.glob(".*.tmp"))
+    for student in set(students) - set(first):
+        assert marked[student]["status"] == "ungraded", marked[student]
+        assert "run the same `grade` command again" in marked[student]["message"]
+    capsys.readouterr()
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert all(f"{s}: 5/5 (cached)" in printed for s in first), printed
+    rows = _long_rows(out)
+    assert sorted(r["student"] for r in rows) == sorted(students * 2)  # each graded once
+    assert all(r["status"] == "passed" for r in rows), rows
+
+
+def _kill_a_worker(process: subprocess.Popen) -> None:
+    """SIGKILL one of the grader's pool workers (a child running multiprocessing's spawn)."""
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
+    for pid in children:
+        with contextlib.suppress(OSError):
+            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                os.kill(int(pid), 9)
+                return
+    raise AssertionError(f"no pool worker among the grader's children {children}")
+
+
+def test_a_worker_that_dies_stops_no_other_student(tmp_path):
+    """A pool worker killed mid-class: the pool is rebuilt, and every student is graded once."""
+    students = ["ada", "bo", "cy", "dee"]
+    argv = [*_small_class(tmp_path, students), "--jobs", "2"]
+    lines = []
+
+    def first_result(line: str) -> bool:
+        lines.append(line)
+        return line.startswith("[1/4]")
+
+    _grade_until(argv, first_result, _kill_a_worker)
+    printed = "".join(lines)
+    rows = _long_rows(tmp_path / "out")
+    assert sorted(r["student"] for r in rows) == sorted(students * 2), printed
+    assert all(r["status"] == "passed" for r in rows), rows

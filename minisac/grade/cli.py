@@ -18,6 +18,7 @@ from minisac.grade.report import (
     apply_overrides,
     format_student,
     load_results,
+    with_ungraded,
     write_reports,
 )
 from minisac.grade.runner import GradeConfig, grade_all
@@ -49,6 +50,12 @@ def _parser() -> argparse.ArgumentParser:
         )
         p.add_argument(
             "--memory-mb", type=int, default=3072, help="address-space limit per exercise"
+        )
+        p.add_argument(
+            "--disk-mb",
+            type=int,
+            default=remote.Limits.disk_mb,
+            help="size cap of each job folder (its tmpfs, with bubblewrap): all it may write",
         )
         p.add_argument(
             "--hidden-tests", type=Path, help="folder of hidden tests (never in the release)"
@@ -122,6 +129,7 @@ def _limits(args) -> remote.Limits:
     return remote.Limits(
         timeout_s=args.timeout,
         memory_mb=args.memory_mb,
+        disk_mb=args.disk_mb,
         landlock=not args.no_landlock,
         extra_read_roots=tuple(str(p.resolve()) for p in args.allow_read),
         isolation=not args.no_isolation,
@@ -152,17 +160,21 @@ def _overrides(args, out: Path) -> Path | None:
 def _report(out: Path, exercises: Path, overrides: Path | None) -> int:
     results = load_results(out)
     results, warnings = apply_overrides(results, overrides)
-    for warning in warnings:
-        print(f"warning: {warning}", file=sys.stderr)
     try:
         release = load_release(exercises)
     except ReleaseError:
         release = None
+    results = with_ungraded(results, out, release)
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    ungraded = sorted(s for s, rows in results.items() if any(r.status == "ungraded" for r in rows))
+    if ungraded:
+        print(f"not graded (see their rows): {', '.join(ungraded)}", file=sys.stderr)
     written = write_reports(results, out, release)
     print(
         f"wrote {written[0]}, {written[1]} and {len(written) - 2} feedback pages in {out / 'feedback'}"
     )
-    return 0
+    return 1 if ungraded else 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -194,14 +206,22 @@ def main(argv: list[str] | None = None) -> int:
                 hidden_tests=_hidden(args),
                 seed=args.seed,
             )
-            grade_all(
-                config,
-                args.submissions,
-                args.out,
-                jobs=args.jobs,
-                students=args.student,
-                force=args.force,
-            )
+            try:
+                grade_all(
+                    config,
+                    args.submissions,
+                    args.out,
+                    jobs=args.jobs,
+                    students=args.student,
+                    force=args.force,
+                )
+            except BaseException:  # the class CSV still, with the students not graded marked
+                if (args.out / "run.json").exists():
+                    try:
+                        _report(args.out, args.exercises, args.overrides)
+                    except Exception as err:
+                        print(f"error: the class CSV could not be written: {err}", file=sys.stderr)
+                raise
             meta_path = args.out / "run.json"
             meta = json.loads(meta_path.read_text(encoding="utf-8"))
             meta["overrides"] = str(args.overrides.resolve()) if args.overrides else None

@@ -50,6 +50,7 @@ class Isolation:
 
     bwrap: str | None
     problem: str = ""
+    caps_tmpfs: bool = True  # bubblewrap >= 0.10 can cap a tmpfs's size (``--size``)
 
     @property
     def available(self) -> bool:
@@ -94,7 +95,12 @@ def probe() -> Isolation:
             "may be disabled (sysctl kernel.unprivileged_userns_clone=1, or "
             "kernel.apparmor_restrict_unprivileged_userns=0 on Ubuntu)",
         )
-    return Isolation(bwrap)
+    sized = [*argv, "--size", str(1 << 20), "--tmpfs", "/tmp", "--", "true"]
+    try:
+        caps = subprocess.run(sized, capture_output=True, timeout=30, stdin=subprocess.DEVNULL)
+    except (OSError, subprocess.TimeoutExpired):
+        return Isolation(bwrap, caps_tmpfs=False)
+    return Isolation(bwrap, caps_tmpfs=caps.returncode == 0)
 
 
 def require(isolation: Isolation) -> None:
@@ -165,7 +171,13 @@ def python_folders() -> list[str]:
 
 
 def bwrap_argv(
-    bwrap: str, *, minisac_dir: str, package_copy: str, sandbox_copies: str, extra: list[str]
+    bwrap: str,
+    *,
+    minisac_dir: str,
+    package_copy: str,
+    sandbox_copies: str,
+    extra: list[str],
+    tmp_mb: int | None = None,
 ) -> list[str]:
     """The bwrap command line for a zygote (the Python command follows it).
 
@@ -173,6 +185,8 @@ def bwrap_argv(
     ``minisac.grade`` from it); ``sandbox_copies`` (the per-exercise copies) at
     :data:`SANDBOX_COPIES`.
     ``extra`` are further folders to bind read-only (``--allow-read``, packages of setup cells).
+    ``tmp_mb`` caps the size of the private ``/tmp`` (the tmpfs of the job folders, which is
+    the grading machine's memory): bubblewrap's ``--size``, from bubblewrap 0.10.
     """
     links = [p for p in _SYSTEM_FOLDERS if os.path.islink(p)]  # /lib -> usr/lib, say
     folders = [p for p in _SYSTEM_FOLDERS if p not in links]
@@ -181,7 +195,8 @@ def bwrap_argv(
     argv = [bwrap, *_namespaces(), "--die-with-parent", "--new-session"]
     # The private /tmp first: a venv or a clone that lives under /tmp (a CI checkout, say) is
     # then bound on top of it instead of being hidden by it.
-    argv += ["--perms", "1777", "--tmpfs", "/tmp"]
+    size = ["--size", str(int(tmp_mb) * 1024 * 1024)] if tmp_mb is not None else []
+    argv += ["--perms", "1777", *size, "--tmpfs", "/tmp"]
     argv += _parent_dirs([destination for _, destination in binds])
     for source, destination in binds:
         argv += ["--ro-bind", source, destination]

@@ -69,6 +69,9 @@ class Limits:
     timeout_s: float = 60.0
     memory_mb: int = 3072
     file_mb: int = 64
+    # The job folder's size cap (bubblewrap's --size on the sandbox's tmpfs): every byte a job
+    # writes is the grading machine's memory. Without bubblewrap only file_mb bounds a file.
+    disk_mb: int = 256
     cell_budget_s: float | None = None
     landlock: bool = True
     extra_read_roots: tuple[str, ...] = ()
@@ -107,6 +110,10 @@ class SandboxOutOfMemory(SandboxFailure):
     pass
 
 
+class SandboxDiskFull(SandboxFailure):
+    """The student's code filled its job folder (the tmpfs's size cap) or wrote a too-large file."""
+
+
 class SandboxExit(SandboxFailure):
     """The student's code called ``sys.exit`` / raised SystemExit."""
 
@@ -132,11 +139,19 @@ class RemoteError(Exception):
 _REMOTE_TYPES: dict[str, type] = {}
 
 
+# The builtin exceptions an error reply may name, listed here (never looked up by that name).
+_BUILTIN_EXCEPTIONS = {
+    name: value
+    for name, value in vars(builtins).items()
+    if isinstance(value, type) and issubclass(value, Exception)
+}
+
+
 def _remote_exception(module: str, name: str, message: str, where: str) -> Exception:
     text = f"{message} ({where})" if where else message
     if module == "builtins":
-        kind = getattr(builtins, name, None)
-        if isinstance(kind, type) and issubclass(kind, Exception):
+        kind = _BUILTIN_EXCEPTIONS.get(name)
+        if kind is not None:
             try:
                 return kind(text)
             except Exception:
@@ -212,7 +227,9 @@ class Zygote:
         copies: Path | None = None,
         zygote_package: Path | None = None,
         binds: list[str] | None = None,
+        disk_mb: int | None = None,
     ):
+        self.disk_mb = disk_mb
         self.preimports = sorted(set(preimports or []) | {"numpy"})
         self.bwrap = bwrap if copies is not None and zygote_package is not None else None
         self.copies = copies
@@ -251,6 +268,7 @@ class Zygote:
             package_copy=str(self.zygote_package),
             sandbox_copies=str(self.copies),
             extra=self.binds,
+            tmp_mb=self.disk_mb,
         )
         return prefix + python
 
@@ -519,6 +537,17 @@ class Session:
             raise SandboxOutOfMemory(
                 f"your code ran out of memory (the limit is {self.limits.memory_mb} MB)"
             )
+        if special == "disk":
+            raise SandboxDiskFull(
+                f"your code filled its folder: a job may write {self.limits.disk_mb} MB in all "
+                f"(each file at most {self.limits.file_mb} MB) ({message}). Write less, or "
+                "delete the files you no longer need"
+            )
+        if special == "file":
+            raise SandboxDiskFull(
+                f"your code wrote a file larger than the limit of {self.limits.file_mb} MB "
+                f"({message})"
+            )
         if special == "exit":
             raise SandboxExit(f"your code called sys.exit() / raised SystemExit ({message})")
 
@@ -675,9 +704,18 @@ def _apply_state(kind: str, target: Any, new: Any) -> None:
         elif isinstance(target, set):
             target.clear()
             target.update(new)
-    elif kind == "obj":
-        if isinstance(new, dict):
-            target.__dict__.update(new)
+    elif kind == "rec":
+        _copy_record(target, new)
+
+
+def _copy_record(target: Any, new: Any) -> None:
+    """Copy the declared fields of a decoded record into the check's own object of its type."""
+    entry = wire.record_entry(new)
+    if entry is None or type(target) is not type(new):
+        raise ProtocolError("a changed argument came back as something else")
+    for name in entry.fields:
+        if name in vars(new):
+            object.__setattr__(target, name, vars(new)[name])
 
 
 _BRIDGE = None
@@ -757,7 +795,9 @@ class RemoteObject:
 
     def __array__(self, dtype=None, copy=None):
         (enc,) = self._session.request("asarray", self._hid)
-        value = np.asarray(wire.decode(enc))
+        value = wire.decode(enc)
+        if type(value) is not np.ndarray:
+            raise TypeError(f"{self._type_name} from your notebook cannot be made an array")
         return value.astype(dtype) if dtype is not None else value
 
     def __repr__(self) -> str:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from minisac.grade.release import ReleasedNotebook
-from minisac.grade.runner import Result
+from minisac.grade.runner import Result, ungraded_rows
 from minisac.grade.submission import safe_name
 
 __all__ = [
@@ -182,6 +182,36 @@ def _manual_result(
     return Result(student, notebook, exercise, points, max_points, MANUAL_STATUS, message, 0.0)
 
 
+UNGRADED = (
+    "not graded: the grading run stopped before this submission was graded; run the same "
+    "`grade` command again (it grades only the students without results)."
+)
+
+
+def with_ungraded(
+    results: dict[str, list[Result]], out: Path, release: list[ReleasedNotebook] | None
+) -> dict[str, list[Result]]:
+    """Every student of the last run: those without results get ``ungraded`` rows (0 points)."""
+    meta = json.loads((Path(out) / "run.json").read_text(encoding="utf-8"))
+    everyone = dict(results)
+    for student in meta["students"]:
+        if student not in everyone:
+            rows = ungraded_rows(student, release or [], UNGRADED)
+            everyone[student] = rows or [
+                Result(student, "", "(all)", 0.0, 0.0, "ungraded", UNGRADED, 0.0)
+            ]
+    return everyone
+
+
+def _replace_atomically(path: Path, write) -> None:
+    """``write(f)`` into a sibling temporary file, then rename it over ``path``: a reader
+    sees the old file or the new one, never half of one."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        write(f)
+    tmp.replace(path)
+
+
 def _column(r: Result) -> str:
     return f"{r.notebook}/{r.exercise}"
 
@@ -204,7 +234,8 @@ def write_reports(
     out.mkdir(parents=True, exist_ok=True)
     written = []
     long_path = out / "grades_long.csv"
-    with open(long_path, "w", newline="", encoding="utf-8") as f:
+
+    def write_long(f) -> None:
         writer = csv.DictWriter(f, fieldnames=LONG_COLUMNS)
         writer.writeheader()
         for student in sorted(results):
@@ -213,10 +244,13 @@ def write_reports(
                 writer.writerow(
                     {**row, "points": f"{r.points:g}", "max_points": f"{r.max_points:g}"}
                 )
+
+    _replace_atomically(long_path, write_long)
     written.append(long_path)
     columns = _columns(release, results)
     wide_path = out / "grades_wide.csv"
-    with open(wide_path, "w", newline="", encoding="utf-8") as f:
+
+    def write_wide(f) -> None:
         writer = csv.writer(f)
         writer.writerow(["student", *columns, "total", "max_total", "percent"])
         for student in sorted(results):
@@ -226,12 +260,14 @@ def write_reports(
             percent = 100.0 * total / max_total if max_total else 0.0
             cells = [f"{by_column[c].points:g}" if c in by_column else "" for c in columns]
             writer.writerow([student, *cells, f"{total:g}", f"{max_total:g}", f"{percent:.2f}"])
+
+    _replace_atomically(wide_path, write_wide)
     written.append(wide_path)
     feedback = out / "feedback"
     feedback.mkdir(exist_ok=True)
     for student, rows in results.items():
         page = feedback / f"{safe_name(student)}.html"
-        page.write_text(feedback_html(student, rows), encoding="utf-8")
+        _replace_atomically(page, lambda f, s=student, r=rows: f.write(feedback_html(s, r)))
         written.append(page)
     return written
 
@@ -241,7 +277,7 @@ body { font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; 
 table { border-collapse: collapse; width: 100%; margin-bottom: 2rem; }
 th, td { border-bottom: 1px solid #ddd; padding: .4rem .6rem; text-align: left; vertical-align: top; }
 td.num { text-align: right; white-space: nowrap; }
-.passed { color: #1a7f37; } .failed, .error, .timeout, .missing { color: #b42318; }
+.passed { color: #1a7f37; } .failed, .error, .timeout, .missing, .ungraded { color: #b42318; }
 pre { background: #f6f8fa; padding: .8rem; white-space: pre-wrap; border-radius: 4px; }
 figure.curve img { max-width: 100%; }
 """

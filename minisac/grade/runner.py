@@ -38,6 +38,7 @@ import time
 import zlib
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,7 +69,12 @@ from minisac.grade.submission import (
 __all__ = ["Result", "GradeConfig", "Grader", "grade_all", "fingerprint", "STATUSES"]
 
 GRADER_VERSION = "1"
-STATUSES = ("passed", "failed", "error", "timeout", "missing")
+STATUSES = ("passed", "failed", "error", "timeout", "missing", "ungraded")
+MAX_ATTEMPTS = 2  # a submission during which the grader died this often is left ungraded
+STOPPED = (
+    "not graded: the grader stopped {n} times while grading this submission (a signal, or out "
+    "of memory). An instructor should look at it; `grade ... --student {student}` tries again."
+)
 _MINISAC = Path(__file__).resolve().parent.parent
 _MAX_MESSAGE = 4000
 
@@ -117,7 +123,7 @@ def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
     digest.update(hidden_mod.hidden_tests_digest(config.hidden_tests).encode())
     limits = config.limits
     digest.update(
-        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.budget}".encode()
+        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.disk_mb}|{limits.budget}".encode()
     )
     return digest.hexdigest()
 
@@ -251,6 +257,7 @@ class Grader:
                 copies=copies_dir / "copies",
                 zygote_package=stubs.build_zygote_package(copies_dir),
                 binds=sorted({r for rnb in self.release for r in self.read_roots(rnb)}),
+                disk_mb=self.config.limits.disk_mb if isolated.caps_tmpfs else None,
             )
             self._zygote.start()
             self.landlock_abi = int(self._zygote.info.get("landlock", 0))
@@ -553,11 +560,45 @@ def _init_worker(config: GradeConfig, seed: int) -> None:
     atexit.register(_WORKER.close)
 
 
-def _work(student: str, files: list[str]) -> tuple[str, list[Result], float]:
+def _work(student: str, files: list[str], marker: str, key: str) -> tuple[str, list[Result], float]:
     assert _WORKER is not None
+    start_attempt(Path(marker), key)
     start = time.monotonic()
     rows = _WORKER.grade_student(student, [Path(f) for f in files])
     return student, rows, time.monotonic() - start
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write a file whole or not at all: a sibling temporary file, then a rename."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def attempts(marker: Path, key: str) -> int:
+    """How many times grading this submission (``key``) started without being recorded."""
+    try:
+        data = json.loads(marker.read_text(encoding="utf-8"))
+        return int(data["attempts"]) if data.get("key") == key else 0
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def start_attempt(marker: Path, key: str) -> None:
+    """Note, before a submission is graded, that its grading started (once more)."""
+    _write_atomic(marker, json.dumps({"key": key, "attempts": attempts(marker, key) + 1}))
+
+
+def ungraded_rows(student: str, release: list[ReleasedNotebook], message: str) -> list[Result]:
+    """One ``ungraded`` row (0 of its points) per released exercise."""
+    return [
+        Result(student, rnb.stem, ex.id, 0.0, ex.points, "ungraded", message, 0.0)
+        for rnb in release
+        for ex in rnb.exercises
+    ]
 
 
 def _summary(rows: list[Result]) -> str:
@@ -593,8 +634,14 @@ def grade_all(
         unknown = sorted(set(students) - set(everyone))
         if unknown:
             raise KeyError(f"no submission for {', '.join(unknown)} in {submissions}")
+    meta = {"seed": seed, "students": sorted(everyone), "submissions": str(submissions)}
+    _write_atomic(out / "run.json", json.dumps(meta, indent=1))  # first: a crash keeps it
     results: dict[str, list[Result]] = {}
     todo: list[tuple[str, list[Path], str]] = []
+
+    def marker(name: str) -> Path:
+        return cache_dir / f"{safe_name(name)}.started"
+
     total = len(everyone)
     done = 0
     for name, files in everyone.items():
@@ -614,6 +661,8 @@ def grade_all(
                 pass
         if students is not None and name not in students:
             continue
+        if regrade:
+            marker(name).unlink(missing_ok=True)
         todo.append((name, files, key))
 
     def record(name: str, rows: list[Result], key: str, seconds: float) -> None:
@@ -628,35 +677,74 @@ def grade_all(
             "rows": [r.row() for r in rows],
         }
         target = cache_dir / f"{safe_name(name)}.json"
-        tmp = target.with_suffix(".tmp")
-        tmp.write_text(json.dumps(payload, indent=1), encoding="utf-8")
-        tmp.replace(target)
+        _write_atomic(target, json.dumps(payload, indent=1))
+        marker(name).unlink(missing_ok=True)
         done += 1
         print_(f"[{done}/{total}] {name}: {_points(rows)} ({_summary(rows)}) in {seconds:.1f} s")
 
-    keys = {name: key for name, _, key in todo}
-    if jobs <= 1 or len(todo) <= 1:
+    def give_up(pending: list[tuple[str, list[Path], str]]) -> list[tuple[str, list[Path], str]]:
+        """Record as ungraded the submissions during which the grader died MAX_ATTEMPTS times."""
+        left = []
+        for name, files, key in pending:
+            n = attempts(marker(name), key)
+            if n >= MAX_ATTEMPTS:
+                message = STOPPED.format(n=n, student=name)
+                record(name, ungraded_rows(name, release, message), key, 0.0)
+            else:
+                left.append((name, files, key))
+        return left
+
+    pending = give_up(todo)
+    if jobs <= 1 or len(pending) <= 1:
         grader = Grader(dataclasses.replace(config, seed=seed))
         try:
-            if todo:
+            if pending:
                 grader.warm_up()
-            for name, files, key in todo:
+            for name, files, key in pending:
+                start_attempt(marker(name), key)
                 t0 = time.monotonic()
                 record(name, grader.grade_student(name, files), key, time.monotonic() - t0)
         finally:
             grader.close()
     else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(
-            max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(config, seed)
-        ) as pool:
-            futures = [pool.submit(_work, name, [str(f) for f in files]) for name, files, _ in todo]
-            for future in as_completed(futures):
-                name, rows, seconds = future.result()
-                record(name, rows, keys[name], seconds)
-    meta = {"seed": seed, "students": sorted(everyone), "submissions": str(submissions)}
-    (out / "run.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
+        _grade_in_pools(config, seed, pending, jobs, marker, record, give_up, results, print_)
     return {name: results[name] for name in everyone if name in results}
+
+
+def _grade_in_pools(config, seed, pending, jobs, marker, record, give_up, results, print_):
+    """Grade in worker processes; a worker that dies (a signal, OOM) stops no one else.
+
+    When a worker dies, the pool breaks: the students it had finished are recorded, the others
+    are graded again in a fresh pool. Those that were being graded when it broke (their
+    ``.started`` marker) are graded first, one at a time, so that a second death is that
+    student's own; after :data:`MAX_ATTEMPTS` deaths a submission is recorded as ungraded.
+    """
+    context = multiprocessing.get_context("spawn")
+    while pending:
+        suspects = [item for item in pending if attempts(marker(item[0]), item[2]) > 0]
+        batch, workers = (suspects[:1], 1) if suspects else (pending, min(jobs, len(pending)))
+        started_before = sum(attempts(marker(name), key) for name, _, key in pending)
+        try:
+            with ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=context,
+                initializer=_init_worker,
+                initargs=(config, seed),
+            ) as pool:
+                futures = {
+                    pool.submit(_work, name, [str(f) for f in files], str(marker(name)), key): key
+                    for name, files, key in batch
+                }
+                for future in as_completed(futures):
+                    name, rows, seconds = future.result()
+                    record(name, rows, futures[future], seconds)
+        except BrokenProcessPool:
+            print_("a grading worker died (a signal, or out of memory): grading the rest again")
+        left = [item for item in pending if item[0] not in results]
+        started_after = sum(attempts(marker(name), key) for name, _, key in left)
+        if len(left) == len(pending) and started_after <= started_before:
+            raise remote.GraderError("the grading workers died before they graded anyone")
+        pending = give_up(left)
 
 
 def sandbox_warnings(config: GradeConfig, private: list[Path]) -> list[str]:
@@ -670,6 +758,11 @@ def sandbox_warnings(config: GradeConfig, private: list[Path]) -> list[str]:
     warnings = []
     if not found.available:
         warnings.append(found.warning())
+    elif not found.caps_tmpfs:
+        warnings.append(
+            f"{found.bwrap} cannot cap a tmpfs's size (--size needs bubblewrap >= 0.10): a job "
+            f"folder is bounded only per file ({limits.file_mb} MB), not by --disk-mb"
+        )
     if not limits.landlock or landlock.abi_version() < 1:
         warnings.append(
             "Landlock is not in use, so inside the sandbox its file-system confinement is "

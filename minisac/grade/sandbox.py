@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import builtins
 import contextlib
+import errno
 import functools
 import hashlib
 import importlib
@@ -456,6 +457,10 @@ class _Runtime:
             special = "exit"
         elif isinstance(exc, _CellBudget):
             special = "budget"
+        elif isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            special = "disk"
+        elif isinstance(exc, OSError) and exc.errno == errno.EFBIG:
+            special = "file"
         try:
             message = str(exc)[:2000]
         except BaseException:
@@ -859,8 +864,9 @@ def _fingerprint(value: Any) -> tuple | None:
                 return ("tgen", _digest(_tensor_bytes(torch, value.get_state())))
         if isinstance(value, (list, dict, set)):
             return ("c", _digest(pickle.dumps(value)))
-        if wire._trusted_class(type(value)) and hasattr(value, "__dict__"):
-            return ("obj", _digest(pickle.dumps(vars(value))))
+        runtime = _RUNTIME
+        if runtime is not None and runtime.encoder.registered(type(value)) is not None:
+            return ("rec", _digest(pickle.dumps(vars(value))))
     except Exception:
         return None
     return None
@@ -890,4 +896,4 @@ def _state(kind: str, value: Any) -> Any:
         return value.bit_generator.state
     if kind == "tgen":
         return value.get_state()
-    return dict(vars(value))
+    return value  # "rec": a registered data type, sent by its declared fields

@@ -1,10 +1,15 @@
 """The wire between the grader and a sandbox: length-prefixed messages on a Unix socket.
 
 * Grader → sandbox messages are ordinary pickles: the sandbox trusts the grader.
-* Sandbox → grader messages are *data only*. The sandbox encodes every answer into tagged
-  tuples of builtin values (numbers, strings, bytes, lists); the grader unpickles them with an
-  unpickler that refuses every global, then rebuilds arrays and tensors from raw bytes. Nothing a
-  student's code sends can make the grader run code.
+* Sandbox → grader messages are *data only*, decoded by schema. The sandbox encodes every
+  answer into tagged tuples of builtin values (numbers, strings, bytes, lists); the grader
+  unpickles them with an unpickler that refuses every global, then :func:`decode` builds a
+  closed set of things from them: primitives and containers, arrays and tensors from raw bytes
+  (a whitelisted dtype, a shape whose size matches the byte count), and the minisac data types
+  of :data:`minisac.grade.records.REGISTRY`, each from its declared, typed fields. Nothing is
+  looked up by a name that came over the wire (no import, no ``getattr``, no qualname), no
+  ``__dict__``/``__setstate__`` is restored, and anything else is refused with
+  :class:`ProtocolError`. Nothing a student's code sends can make the grader run code.
 
 Encoded values (``enc``)::
 
@@ -14,15 +19,20 @@ Encoded values (``enc``)::
     ("nd", dtype_str, shape, data)          a numpy array
     ("nps", dtype_str, data)                a numpy scalar
     ("t", dtype, shape, data, requires_grad, grad_id, is_parameter)   a torch tensor
-    ("obj", module, qualname, [(name, enc), ...])    an instance of a minisac class, by state
+    ("rec", key, [(field, enc), ...])       a registered minisac data type, by declared fields
     ("h", handle_id, type_name, is_callable)          anything else stays in the sandbox
+
+The sandbox's :class:`Encoder` sends a record only for an object whose type *is* (by identity)
+a registered class of the sandbox's own minisac; a class that merely calls itself minisac's
+(``__module__``, ``__qualname__``) stays a handle.
 """
 
 from __future__ import annotations
 
-import builtins
 import dataclasses
+import functools
 import io
+import math
 import pickle
 import re
 import select
@@ -32,6 +42,8 @@ import time
 from typing import Any
 
 import numpy as np
+
+from minisac.grade import records
 
 __all__ = [
     "ProtocolError",
@@ -47,7 +59,7 @@ __all__ = [
 _HEADER = struct.Struct(">Q")
 MAX_MESSAGE = 256 * 1024 * 1024  # a sandbox answer larger than this is refused
 _MAX_DEPTH = 64
-_NUMPY_DTYPE = re.compile(r"[<>|=]?(b1|[biufc]\d{1,2}|[US]\d{1,6})")
+_NUMPY_DTYPE = re.compile(r"[<>|=]?(b1|[iu][1248]|f[248]|c(8|16)|[US]\d{1,6})")
 _TORCH_DTYPES = {
     "float16": np.float16,
     "float32": np.float32,
@@ -133,11 +145,17 @@ def dumps_trusted(obj: Any) -> bytes:
 
 
 class _DataOnlyUnpickler(pickle.Unpickler):
-    _ALLOWED = frozenset({"complex", "set", "frozenset", "bytearray", "slice"})
+    _ALLOWED = {
+        "complex": complex,
+        "set": set,
+        "frozenset": frozenset,
+        "bytearray": bytearray,
+        "slice": slice,
+    }
 
     def find_class(self, module, name):
-        if module == "builtins" and name in self._ALLOWED:
-            return getattr(builtins, name)
+        if module == "builtins" and type(name) is str and name in self._ALLOWED:
+            return self._ALLOWED[name]
         raise ProtocolError(f"the sandbox sent a forbidden object {module}.{name}")
 
     def persistent_load(self, pid):
@@ -157,13 +175,6 @@ def loads_data(payload: bytes) -> Any:
 # --------------------------------------------------------------------------- encoding
 
 
-def _trusted_class(cls: type) -> bool:
-    module = getattr(cls, "__module__", "") or ""
-    return (module == "minisac" or module.startswith("minisac.")) and not module.startswith(
-        "minisac.grade"
-    )
-
-
 class Encoder:
     """Sandbox side: turns values into ``enc`` trees, keeping what cannot travel as handles."""
 
@@ -172,6 +183,22 @@ class Encoder:
         self.grad_outputs: list[Any] = []  # tensors (in the sandbox) that carry a graph
         self._next = 1
         self.track_grad = False
+        self._types: dict[type, records.DataType] = {}  # registered classes, by identity
+
+    def registered(self, kind: type) -> records.DataType | None:
+        """The registry entry whose class *is* ``kind`` (identity, never names), else None.
+
+        A class, once found, is kept: rebinding ``minisac.buffer.Batch`` afterwards changes
+        nothing. Classes of modules imported later are looked up when first needed.
+        """
+        entry = self._types.get(kind)
+        if entry is None and len(self._types) < len(records.REGISTRY):
+            known = set(self._types.values())
+            for cls, found in records.sandbox_classes().items():
+                if found not in known:
+                    self._types.setdefault(cls, found)
+            entry = self._types.get(kind)
+        return entry
 
     def handle(self, obj: Any) -> int:
         hid = self._next
@@ -201,11 +228,18 @@ class Encoder:
                 "dict",
                 [(self.encode(k, depth + 1), self.encode(v, depth + 1)) for k, v in obj.items()],
             )
-        if _trusted_class(kind) and hasattr(obj, "__dict__") and not isinstance(obj, type):
-            if torch is None or not isinstance(obj, torch.nn.Module):
-                state = [(str(k), self.encode(v, depth + 1)) for k, v in vars(obj).items()]
-                return ("obj", kind.__module__, kind.__qualname__, state)
+        entry = self.registered(kind)
+        if entry is not None:
+            return self._encode_record(entry, obj, depth)
         return self._as_handle(obj)
+
+    def _encode_record(self, entry: records.DataType, obj: Any, depth: int) -> tuple:
+        """The declared fields that the object has (read from its own ``__dict__``)."""
+        state = object.__getattribute__(obj, "__dict__")
+        fields = [
+            (name, self.encode(state[name], depth + 1)) for name in entry.fields if name in state
+        ]
+        return ("rec", entry.key, fields)
 
     def _as_handle(self, obj: Any) -> tuple:
         name = f"{type(obj).__module__}.{type(obj).__qualname__}"
@@ -260,7 +294,9 @@ def _array(dtype_str, shape, data) -> np.ndarray:
         raise ProtocolError("bad array data")
     dtype = np.dtype(dtype_str)
     shape = _shape(shape)
-    if int(np.prod(shape, dtype=np.int64)) * dtype.itemsize != len(data):
+    if dtype.kind not in "biufcUS" or dtype.hasobject:
+        raise ProtocolError(f"bad dtype {dtype_str!r}")
+    if math.prod(shape) * dtype.itemsize != len(data) or (dtype.itemsize == 0 and data):
         raise ProtocolError("array data does not match its shape")
     return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
 
@@ -298,8 +334,8 @@ def decode(enc: Any, remote=None, slots: list | None = None, depth: int = 0) -> 
             return _array(dtype_str, (), data)[()]
         if tag == "t":
             return _decode_tensor(rest, slots)
-        if tag == "obj":
-            return _decode_object(rest, remote, slots, depth)
+        if tag == "rec":
+            return _decode_record(rest, remote, slots, depth)
         if tag == "h":
             hid, type_name, is_callable = rest
             if type(hid) is not int or type(type_name) is not str:
@@ -307,7 +343,7 @@ def decode(enc: Any, remote=None, slots: list | None = None, depth: int = 0) -> 
             if remote is None:
                 raise ProtocolError("unexpected handle")
             return remote(hid, type_name[:200], bool(is_callable))
-    except (ValueError, TypeError) as err:
+    except (ValueError, TypeError, KeyError, IndexError, OverflowError, RuntimeError) as err:
         raise ProtocolError(f"malformed value: {err}") from None
     raise ProtocolError(f"unknown tag {tag!r}")
 
@@ -335,24 +371,60 @@ def _decode_tensor(rest, slots):
     return tensor
 
 
-def _decode_object(rest, remote, slots, depth):
-    import importlib
+@functools.cache
+def _record_class(key: str) -> type:
+    cls = records.grader_class(key)
+    _BUILT[cls] = records.REGISTRY[key]
+    return cls
 
-    module, qualname, state = rest
-    if type(module) is not str or not (module == "minisac" or module.startswith("minisac.")):
-        raise ProtocolError(f"objects of module {module!r} cannot be rebuilt")
-    if module.startswith("minisac.grade") or type(qualname) is not str:
-        raise ProtocolError("bad object")
-    cls: Any = importlib.import_module(module)
-    for part in qualname.split("."):
-        cls = getattr(cls, part)
-    if not isinstance(cls, type):
-        raise ProtocolError(f"{module}.{qualname} is not a class")
-    obj = cls.__new__(cls)
-    obj.__dict__.update(
-        {str(name): decode(value, remote, slots, depth + 1) for name, value in state}
-    )
+
+_BUILT: dict[type, records.DataType] = {}  # the grader's classes of the records decoded so far
+
+
+def _decode_record(rest, remote, slots, depth):
+    """A registered data type: a fresh instance, then its declared fields, each of its kind."""
+    key, fields = rest
+    if type(key) is not str or key not in records.REGISTRY or type(fields) is not list:
+        raise ProtocolError("the sandbox sent an object that is not one of minisac's data types")
+    entry = records.REGISTRY[key]
+    cls = _record_class(key)
+    obj = object.__new__(cls)
+    seen: set[str] = set()
+    for item in fields:
+        if type(item) is not tuple or len(item) != 2:
+            raise ProtocolError(f"malformed field of {key}")
+        name, enc = item
+        if type(name) is not str or name not in entry.fields or name in seen:
+            raise ProtocolError(f"{key} has no field {str(name)[:60]!r}")
+        seen.add(name)
+        value = decode(enc, remote, slots, depth + 1)
+        kind = entry.fields[name]
+        if not kind.accepts(value):
+            raise ProtocolError(f"the field {name} of {key} is not a {kind.name}")
+        object.__setattr__(obj, name, value)
     return obj
+
+
+def record_entry(obj: Any) -> records.DataType | None:
+    """The registry entry of a record the decoder built (by the class's identity), else None."""
+    return _BUILT.get(type(obj))
+
+
+def decodable_types() -> frozenset[type]:
+    """Every type :func:`decode` can produce (besides what its ``remote`` callback makes).
+
+    The numpy scalar types of the whitelisted dtypes, the containers, arrays, tensors and
+    parameters, and the grader's class of each registered data type. ``tests/test_wire.py``
+    holds one example per type, and fails when this set grows without one.
+    """
+    import torch
+
+    scalars = {np.dtype(code).type for code in ("b1", "i1", "i2", "i4", "i8", "u1", "u2")}
+    scalars |= {np.dtype(code).type for code in ("u4", "u8", "f2", "f4", "f8", "c8", "c16")}
+    scalars |= {np.str_, np.bytes_}
+    containers = {list, tuple, set, dict, np.ndarray, torch.Tensor, torch.nn.Parameter}
+    classes = {records.grader_class(key) for key in records.REGISTRY}
+    return frozenset(set(_PRIMITIVES) | scalars | containers | classes)
 
 
 def replace_slots(obj: Any, filled: dict[int, Any], depth: int = 0) -> Any:
@@ -369,9 +441,11 @@ def replace_slots(obj: Any, filled: dict[int, Any], depth: int = 0) -> Any:
         return {replace_slots(x, filled, depth + 1) for x in obj}
     if type(obj) is dict:
         return {k: replace_slots(v, filled, depth + 1) for k, v in obj.items()}
-    if _trusted_class(type(obj)) and hasattr(obj, "__dict__"):
-        for key, value in list(vars(obj).items()):
-            obj.__dict__[key] = replace_slots(value, filled, depth + 1)
+    entry = record_entry(obj)
+    if entry is not None:
+        for name in entry.fields:
+            if name in vars(obj):
+                object.__setattr__(obj, name, replace_slots(vars(obj)[name], filled, depth + 1))
     return obj
 
 
