@@ -107,3 +107,46 @@ def test_minisac_objects_are_refused():
     run_capstone = namespace({"agent": source})["run_capstone"]
     with pytest.raises(CheckFailed, match="minisac.nets"):
         probe_and_update(run_capstone)
+
+
+def test_a_patched_environment_scores_nothing_in_the_grader(tmp_path):
+    """Issue 25: pieces all correct, the learning run's environment patched in the sandbox.
+
+    The learning check's verdict is the check's own evaluation, on a Pendulum-v1 that the
+    grader makes and steps (the sandbox is asked for actions only), so run_capstone gets 0
+    while an honest piece of the same notebook keeps its points.
+    """
+    import shutil
+    from pathlib import Path
+
+    import nbformat
+
+    from minisac.exercises import ROOT
+    from minisac.grade import remote
+    from minisac.grade.runner import GradeConfig, Grader
+    from minisac.grade.submission import find_cells, match_notebooks
+
+    name = "05_capstone.ipynb"
+    (tmp_path / "ex").mkdir()
+    shutil.copy(ROOT / "exercises" / name, tmp_path / "ex")
+    source = (Path(__file__).parent / "hostile" / "patched_environment.py").read_text()
+    nb = nbformat.read(ROOT / "solutions" / name, as_version=4)
+    for cell in nb.cells:
+        if cell.metadata.get("minisac", {}).get("exercise") == "run_capstone":
+            cell.source = source
+    (tmp_path / "forger").mkdir()
+    nbformat.write(nb, tmp_path / "forger" / name)
+    config = GradeConfig(exercises=tmp_path / "ex", seed=3, limits=remote.Limits(timeout_s=600))
+    grader = Grader(config)
+    try:
+        rnb = grader.release[0]
+        snb = match_notebooks(grader.release, [tmp_path / "forger" / name])[rnb.stem]
+        found = find_cells(snb, rnb)
+        forged = grader.grade_exercise("forger", rnb, rnb.exercise("run_capstone"), found)
+        honest = grader.grade_exercise("forger", rnb, rnb.exercise("evaluate"), found)
+    finally:
+        grader.close()
+    assert forged.points == 0, forged.message
+    assert "evaluated by the check on its own Pendulum-v1" in forged.message, forged.message
+    assert "Your run reported 0.0" in forged.message, forged.message
+    assert honest.status == "passed" and honest.points == honest.max_points, honest.message

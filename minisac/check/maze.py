@@ -82,6 +82,7 @@ MAZE_STEPS = 10_000  # environment steps of the learning check
 # steps, the same agent without relabelling (HER_K = 0) 19 and 24, minisac's own runs 193 to
 # 208 with HER and 4 to 84 without (tests/test_maze.py, results/pointmaze_umaze_*).
 MAZE_THRESHOLD = 100.0
+MAZE_EVAL_EPISODES = 20  # the sheet's MAZE_EVAL_EPISODES: the check's own evaluation plays as many
 # results/pointmaze_umaze_her_s0/eval.csv (mean return of 20 deterministic episodes), same settings.
 SHIPPED_MAZE_CURVE = ((2500, 1.65), (5000, 19.5), (7500, 144.7), (10000, 203.4))
 
@@ -500,8 +501,12 @@ def check_run_maze(fn: Callable, seed: int = 0) -> None:
             "section 11, torch.manual_seed(seed) before building the agent."
         )
     stage4._check_last_evaluation(exercise, agent, made, last)
+    measured = stage4.check_measured(
+        exercise, agent, made, seed, last, MAZE_THRESHOLD, MAZE_EVAL_EPISODES, " steps at the goal"
+    )
     passed(
         exercise,
-        f"your own SAC with your HER reached {last:.0f} steps at the goal after {MAZE_STEPS} "
-        f"steps ({curve}) in {minutes:.1f} min",
+        f"your own SAC with your HER reached {measured:.0f} steps at the goal after "
+        f"{MAZE_STEPS} steps, measured by the check on its own {made.ENV_ID} (your run "
+        f"reported {curve}) in {minutes:.1f} min",
     )

@@ -150,6 +150,7 @@ CAPSTONE_STEPS = 6000  # environment steps of the learning check
 # settings scored -197, -209, -578 (float32) and -196, -210, -423 (bfloat16) at 6000 steps;
 # random torques score about -1200 (see tests/test_capstone.py for the solution's seeds).
 CAPSTONE_THRESHOLD = -800.0
+CAPSTONE_EVAL_EPISODES = 10  # the sheet's EVAL_EPISODES: the check's own evaluation plays as many
 # results/pendulum_sac_s0/eval.csv (mean return of 10 deterministic episodes), same settings.
 SHIPPED_CURVE = ((2000, -1712.68), (4000, -280.69), (6000, -196.88))
 
@@ -1555,6 +1556,14 @@ class _Pendulum:
         self.made += 1
         return _RecordedEnv(gym.make("Pendulum-v1"), self, self.made - 1)
 
+    ENV_ID = "Pendulum-v1"
+
+    def make_unrecorded(self):
+        """A fresh environment of the same kind, made and stepped by the check alone."""
+        import gymnasium as gym
+
+        return gym.make(self.ENV_ID)
+
 
 class _Maze(_Pendulum):
     """``make_env`` for the maze's learning check (section 13): a fresh PointMaze_UMaze-v3,
@@ -1562,6 +1571,15 @@ class _Maze(_Pendulum):
     returns are what the check needs)."""
 
     RECORDED_STEPS = 0
+    ENV_ID = "PointMaze_UMaze-v3"
+
+    def make_unrecorded(self):
+        import gymnasium as gym
+
+        from minisac.envs import register_robotics
+
+        register_robotics()
+        return gym.make(self.ENV_ID)
 
     def __call__(self):
         import gymnasium as gym
@@ -1806,6 +1824,59 @@ def _check_last_evaluation(exercise: str, agent: Any, made: _Pendulum, last: flo
         )
 
 
+def measured_return(exercise: str, agent: Any, made: _Pendulum, seed: int, episodes: int) -> float:
+    """The mean return of the agent's deterministic policy, measured by the check itself.
+
+    The check makes the environment (``made.make_unrecorded()``, never one of the student's),
+    resets it as the sheet's ``evaluate`` does (``seed`` first, then unseeded), maps each
+    action ``agent.act(obs, deterministic=True)`` to the bounds and adds up the rewards
+    itself. In the grader the environment lives in the grader: the sandbox is asked for
+    actions only, so nothing the submission does to its own environments changes this number.
+    """
+    env = made.make_unrecorded()
+    low = np.asarray(env.action_space.low, dtype=np.float64)
+    high = np.asarray(env.action_space.high, dtype=np.float64)
+    returns = []
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed) if episode == 0 else env.reset()
+            total, done = 0.0, False
+            while not done:
+                action = call_student(agent.act, obs, deterministic=True, exercise=exercise)
+                a = np.asarray(to_numpy(action), dtype=np.float64).reshape(-1)
+                if a.shape != low.shape or not np.all(np.isfinite(a)):
+                    raise CheckFailed(
+                        f"{exercise}: agent.act(obs, deterministic=True) returned "
+                        f"{np.shape(to_numpy(action))} values (finite: {np.isfinite(a).all()}); "
+                        f"expected {low.shape[0]} finite actions in [−1, 1]."
+                    )
+                env_action = low + 0.5 * (np.clip(a, -1.0, 1.0) + 1.0) * (high - low)
+                obs, reward, terminated, truncated, _ = env.step(env_action)
+                total += float(reward)
+                done = bool(terminated or truncated)
+            returns.append(total)
+    finally:
+        env.close()
+    return float(np.mean(returns))
+
+
+def check_measured(
+    exercise: str, agent: Any, made: _Pendulum, seed: int, reported: float, threshold: float,
+    episodes: int, unit: str = "",
+) -> float:  # fmt: skip
+    """The verdict of a learning check, from :func:`measured_return`; returns the measure."""
+    measured = measured_return(exercise, agent, made, seed, episodes)
+    if not measured >= threshold:
+        raise CheckFailed(
+            f"{exercise}: your trained agent's deterministic policy, evaluated by the check on "
+            f"its own {made.ENV_ID} ({episodes} episodes from env.reset(seed={seed})), "
+            f"returned {measured:.1f}{unit}; it must reach {threshold:g}. Your run reported "
+            f"{reported:.1f}.\nLikely mistake: the evaluation your run reports is not the "
+            "one of the agent it returns, or it was measured on a changed environment."
+        )
+    return measured
+
+
 def check_run_capstone(fn: Callable, seed: int = 0) -> None:
     """The pieces, no minisac agent code, then Pendulum-v1: the last evaluation ≥ the threshold.
 
@@ -1841,8 +1912,12 @@ def check_run_capstone(fn: Callable, seed: int = 0) -> None:
             "buffer's capacity, torch.manual_seed(seed) before building the agent."
         )
     _check_last_evaluation(exercise, agent, made, last)
+    measured = check_measured(
+        exercise, agent, made, seed, last, CAPSTONE_THRESHOLD, CAPSTONE_EVAL_EPISODES
+    )
     passed(
         exercise,
-        f"your own SAC reached {last:.0f} after {CAPSTONE_STEPS} steps "
-        f"({_curve(evaluations)}) in {minutes:.1f} min",
+        f"your own SAC reached {measured:.0f} after {CAPSTONE_STEPS} steps, measured by the "
+        f"check on its own {made.ENV_ID} (your run reported {_curve(evaluations)}) in "
+        f"{minutes:.1f} min",
     )

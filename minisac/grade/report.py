@@ -298,7 +298,13 @@ def curve_png(curve: dict[str, Any]) -> bytes:
     if reference.get("steps"):
         label = reference.get("label", "reference")
         ax.plot(reference["steps"], reference["returns"], "o-", color="0.6", label=label)
-    ax.plot(curve.get("steps", []), curve.get("returns", []), "o-", color="C0", label="your agent")
+    ax.plot(
+        curve.get("steps", []),
+        curve.get("returns", []),
+        "o-",
+        color="C0",
+        label="your agent, as your run reported it",
+    )
     if curve.get("threshold") is not None:
         ax.axhline(curve["threshold"], color="C3", ls=":", label="pass threshold")
     ax.set(xlabel="environment steps", ylabel=curve.get("ylabel", "mean evaluation return"))
