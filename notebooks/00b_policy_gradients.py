@@ -496,6 +496,11 @@ print(
     f"worst far case: the surrogate promises {predicted[worst_far]:+.2f}, the true change is"
     f" {actual[worst_far]:+.2f}"
 )
+# The asserts below check the sentences after this cell for the recorded draw (pdl_rng, seed 5):
+# they are exact facts about these 600 policies, not statistical tests, and with another seed the
+# numbers, and the sentences, change (over 60 other draws of the old policy the 0.05 held in 60 %).
+# The last two held in all 60 draws too: the first is TRPO's theorem, the second says that its
+# constant is too large to certify a gain at any of these step sizes.
 assert np.abs(predicted - actual)[near].max() < 0.05
 assert np.all(np.abs(actual[near & wrong_sign]) < 0.01)  # near pi, only for tiny changes
 assert far.sum() == 179 and (far & wrong_sign).sum() == 10
