@@ -347,9 +347,22 @@ def test_regrading_is_incremental(graded, capsys):
     assert [line for line in lines if "(cached)" not in line][0].split("] ")[1].startswith("stub:")
 
 
+def test_time_scale_multiplies_every_time_limit(tmp_path):
+    release = _release_with_metadata(tmp_path, timeout=600, seeds=1)
+    limits = remote.Limits(timeout_s=TIMEOUT, time_scale=10)
+    grader = Grader(GradeConfig(exercises=release, limits=limits))
+    first, second = grader.release[0].exercises[:2]
+    assert grader.limits_for(first).timeout_s == 6000.0  # the exercise's own budget, scaled
+    assert grader.limits_for(second).timeout_s == TIMEOUT * 10
+    assert grader.limits_for(second).budget == TIMEOUT * 10 / 3
+    assert main(["validate", "--time-scale", "0"]) == 2  # refused before anything runs
+
+
 def test_validate_the_repository_release():
     """Every solution in solutions/ passes its check through the grader; every stub fails."""
-    assert main(["validate", "--seeds", "2", "--timeout", "120"]) == 0
+    # Every budget times 10: run_maze takes 210 s of its 900 s here, and a machine 10x slower
+    # must still pass (docs/test-timing.md); validate's lines still print each time.
+    assert main(["validate", "--seeds", "2", "--timeout", "120", "--time-scale", "10"]) == 0
 
 
 def test_build_writes_the_release(tmp_path):

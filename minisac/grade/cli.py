@@ -61,6 +61,13 @@ def _parser() -> argparse.ArgumentParser:
             "--timeout", type=float, default=timeout, help="seconds per exercise (wall clock)"
         )
         p.add_argument(
+            "--time-scale",
+            type=float,
+            default=1.0,
+            help="multiply every time limit (--timeout and each exercise's own budget) by this, "
+            "on a machine slower than the one the budgets were set on",
+        )
+        p.add_argument(
             "--memory-mb", type=int, default=3072, help="address-space limit per exercise"
         )
         p.add_argument(
@@ -176,8 +183,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _limits(args) -> remote.Limits:
+    if not args.time_scale > 0:
+        raise ValueError(f"--time-scale must be a positive number, got {args.time_scale:g}")
     return remote.Limits(
         timeout_s=args.timeout,
+        time_scale=args.time_scale,
         memory_mb=args.memory_mb,
         disk_mb=args.disk_mb,
         landlock=not args.no_landlock,

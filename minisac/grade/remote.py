@@ -64,7 +64,11 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Limits:
-    """Per-exercise limits. ``cell_budget_s``: time for each earlier cell (None: a third)."""
+    """Per-exercise limits. ``cell_budget_s``: time for each earlier cell (None: a third).
+
+    ``time_scale`` multiplies every time limit, the exercises' own included, on a machine
+    slower than the one the budgets were set on (see ``Grader.limits_for``).
+    """
 
     timeout_s: float = 60.0
     memory_mb: int = 3072
@@ -77,6 +81,7 @@ class Limits:
     extra_read_roots: tuple[str, ...] = ()
     isolation: bool = True  # bubblewrap namespaces when available (off: debugging only)
     require_isolation: bool = False  # refuse to grade without them
+    time_scale: float = 1.0
 
     @property
     def budget(self) -> float:

@@ -123,7 +123,8 @@ def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
     digest.update(hidden_mod.hidden_tests_digest(config.hidden_tests).encode())
     limits = config.limits
     digest.update(
-        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.disk_mb}|{limits.budget}".encode()
+        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.disk_mb}|{limits.budget}"
+        f"|{limits.time_scale}".encode()
     )
     return digest.hexdigest()
 
@@ -496,10 +497,18 @@ class Grader:
         return result(status, message + note, points, curves[-1] if curves else None)
 
     def limits_for(self, ex: Exercise) -> remote.Limits:
-        """The run's limits, with the exercise's own timeout (cell metadata) if it has one."""
-        if ex.timeout is None:
-            return self.config.limits
-        return dataclasses.replace(self.config.limits, timeout_s=ex.timeout, cell_budget_s=None)
+        """The run's limits, with the exercise's own timeout (cell metadata) if it has one, and
+        every time limit multiplied by ``time_scale``."""
+        limits = self.config.limits
+        if ex.timeout is not None:
+            limits = dataclasses.replace(limits, timeout_s=ex.timeout, cell_budget_s=None)
+        scale = limits.time_scale
+        if scale == 1.0:
+            return limits
+        cell_budget = None if limits.cell_budget_s is None else limits.cell_budget_s * scale
+        return dataclasses.replace(
+            limits, timeout_s=limits.timeout_s * scale, cell_budget_s=cell_budget, time_scale=1.0
+        )
 
     def _run(self, session, spec, prepared, rnb, ex, seed) -> tuple[str, str]:
         ready = session.start(spec)
