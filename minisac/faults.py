@@ -4,17 +4,23 @@ A test that interrupts a run (Ctrl-C, SIGTERM) or kills its worker must act whil
 is *held* at a known point, never at a moment guessed from the clock: a guess that holds on a
 loaded machine misses on an idle one, where a 200-step episode lasts a fraction of a second.
 
-The trainer reports two points, and only when ``MINISAC_FAULT_GATE`` names a folder (the
-*gate*; unset, :func:`reached` does nothing)::
+The trainer and the grader report these points, and only when ``MINISAC_FAULT_GATE`` names
+a folder (the *gate*; unset, :func:`reached` does nothing)::
 
-    "checkpoint"   just after checkpoint.pt (and buffer.pt) were written, at an episode end
-    "stop"         when a stop is asked for (the first Ctrl-C or SIGTERM the run receives)
+    point          who            when                                     step
+    "checkpoint"   the trainer    just after checkpoint.pt (and buffer.pt)  environment steps
+                                  were written, at an episode end
+    "stop"         the trainer    when a stop is asked for (the first       environment steps
+                                  Ctrl-C or SIGTERM the run receives)
+    "graded"       the grader     after a student's result is saved         students saved so far
+    "grading"      a grader's     before it grades a student                the student's name
+                   worker
 
-At each point the run writes a *marker*, ``<gate>/<run>@<point>@<step>.json`` holding
-``{"run", "point", "step", "pid"}`` (``run`` is the run folder's name, ``pid`` the process
-that trains it). Then, if the test has created ``<gate>/hold@<point>@<step>``, the run waits
-until that file is removed. A sweep's Ray workers see the same gate: the Ray backend forwards
-the variable to its job.
+At each point the process writes a *marker*, ``<gate>/<run>@<point>@<step>.json`` holding
+``{"run", "point", "step", "pid"}`` (``run`` is the run folder's name, or the grader's output
+folder's; ``pid`` the process that reached the point). Then, if the test has created
+``<gate>/hold@<point>@<step>``, it waits until that file is removed. A sweep's Ray workers see
+the same gate: the Ray backend forwards the variable to its job.
 
 The test side is :class:`Gate`::
 
@@ -41,15 +47,15 @@ from pathlib import Path
 
 GATE_VARIABLE = "MINISAC_FAULT_GATE"
 MAX_HOLD_VARIABLE = "MINISAC_FAULT_GATE_MAX_S"
-POINTS = ("checkpoint", "stop")
+POINTS = ("checkpoint", "stop", "graded", "grading")
 _POLL_S = 0.01  # how often a held run looks whether it was released
 
 
-def _marker_name(run: str, point: str, step: int) -> str:
+def _marker_name(run: str, point: str, step: int | str) -> str:
     return f"{run}@{point}@{step}.json"
 
 
-def _hold_name(point: str, step: int) -> str:
+def _hold_name(point: str, step: int | str) -> str:
     return f"hold@{point}@{step}"
 
 
@@ -58,11 +64,11 @@ def _check_point(point: str) -> None:
         raise ValueError(f"unknown fault-injection point {point!r}; the points are {POINTS}.")
 
 
-def reached(point: str, run_dir: str | Path, step: int) -> None:
-    """The trainer's hook: write this point's marker, then wait while the test holds it.
+def reached(point: str, run_dir: str | Path, step: int | str) -> None:
+    """The hook: write this point's marker, then wait while the test holds it.
 
     A no-op unless ``MINISAC_FAULT_GATE`` is set. ``run_dir`` is the run folder (its name
-    identifies the run in the marker); ``step`` is the environment steps taken so far.
+    identifies the run in the marker); ``step`` says where the run is (see the table above).
     """
     folder = os.environ.get(GATE_VARIABLE)
     if not folder:
@@ -70,7 +76,7 @@ def reached(point: str, run_dir: str | Path, step: int) -> None:
     _check_point(point)
     gate = Path(folder)
     run = Path(run_dir).name
-    marker = {"run": run, "point": point, "step": int(step), "pid": os.getpid()}
+    marker = {"run": run, "point": point, "step": step, "pid": os.getpid()}
     partial = gate / f".{_marker_name(run, point, step)}.{os.getpid()}.partial"
     partial.write_text(json.dumps(marker))
     os.replace(partial, gate / _marker_name(run, point, step))  # atomic: a test never reads half
@@ -98,29 +104,29 @@ class Gate:
         """The environment variable that makes a run (or a sweep's workers) report here."""
         return {GATE_VARIABLE: str(self.folder)}
 
-    def hold(self, point: str, step: int) -> None:
+    def hold(self, point: str, step: int | str) -> None:
         """Runs that reach ``point`` at ``step`` wait there until :meth:`release`."""
         _check_point(point)
         (self.folder / _hold_name(point, step)).touch()
 
-    def release(self, point: str, step: int) -> None:
+    def release(self, point: str, step: int | str) -> None:
         (self.folder / _hold_name(point, step)).unlink(missing_ok=True)
 
     def release_all(self) -> None:
         for hold in self.folder.glob("hold@*"):
             hold.unlink(missing_ok=True)
 
-    def markers(self, point: str, step: int | None = None) -> list[dict]:
+    def markers(self, point: str, step: int | str | None = None) -> list[dict]:
         """The markers written so far at ``point`` (at ``step``, if given), sorted by run."""
         _check_point(point)
         pattern = f"*@{point}@{'*' if step is None else step}.json"
         found = [json.loads(p.read_text()) for p in self.folder.glob(pattern)]
-        return sorted(found, key=lambda m: (m["run"], m["step"]))
+        return sorted(found, key=lambda m: (m["run"], str(m["step"])))
 
     def wait(
         self,
         point: str,
-        step: int | None = None,
+        step: int | str | None = None,
         count: int = 1,
         process: subprocess.Popen | None = None,
         log: Path | None = None,
