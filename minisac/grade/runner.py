@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from minisac import faults
 from minisac.check import CheckFailed
 from minisac.check.curves import collect_curves
 from minisac.grade import hidden as hidden_mod
@@ -572,6 +573,7 @@ def _init_worker(config: GradeConfig, seed: int) -> None:
 def _work(student: str, files: list[str], marker: str, key: str) -> tuple[str, list[Result], float]:
     assert _WORKER is not None
     start_attempt(Path(marker), key)
+    faults.reached("grading", Path(marker).parent.parent, student)  # a test may hold it here
     start = time.monotonic()
     rows = _WORKER.grade_student(student, [Path(f) for f in files])
     return student, rows, time.monotonic() - start
@@ -693,6 +695,7 @@ def grade_all(
         marker(name).unlink(missing_ok=True)
         done += 1
         print_(f"[{done}/{total}] {name}: {_points(rows)} ({_summary(rows)}) in {seconds:.1f} s")
+        faults.reached("graded", out, done)  # a test may hold (and kill) the grader here
 
     def give_up(pending: list[tuple[str, list[Path], str]]) -> list[tuple[str, list[Path], str]]:
         """Record as ungraded the submissions during which the grader died MAX_ATTEMPTS times."""
@@ -714,6 +717,7 @@ def grade_all(
                 grader.warm_up()
             for name, files, key in pending:
                 start_attempt(marker(name), key)
+                faults.reached("grading", out, name)  # a test may hold the grader here
                 t0 = time.monotonic()
                 record(name, grader.grade_student(name, files), key, time.monotonic() - t0)
         finally:
