@@ -33,6 +33,7 @@ import nbformat
 import pytest
 
 from minisac.exercises import ROOT
+from minisac.faults import Gate
 from minisac.grade import isolation
 from minisac.grade.cli import main
 
@@ -364,39 +365,41 @@ def _small_class(tmp_path: Path, students: list[str]) -> list[str]:
     return [*argv, "--out", str(tmp_path / "out"), "--timeout", "20", "--seed", "7"]
 
 
-def _grade_until(argv: list[str], line_wanted, kill) -> None:
-    """Run ``grade`` in a process of its own; when a printed line satisfies ``line_wanted``,
-    call ``kill(process)`` and wait for it to end (an event: a line, never the clock)."""
-    process = subprocess.Popen(
-        [sys.executable, "-m", "minisac.grade", *argv], stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, start_new_session=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+def _start_grading(argv: list[str], gate: Gate) -> subprocess.Popen:
+    """``grade`` in a process group of its own, reporting to the fault gate ``gate``."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "minisac.grade", *argv], stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, start_new_session=True, env={**os.environ, **gate.env()},
     )  # fmt: skip
-    try:
-        for line in process.stdout:
-            if line_wanted(line):
-                kill(process)
-                break
-        process.stdout.read()
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, 9)
-        process.wait()
+
+
+def _kill_group(process: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
 
 
 def _long_rows(out: Path) -> list[dict]:
     return list(csv.DictReader(open(out / "grades_long.csv", encoding="utf-8")))
 
 
+@pytest.mark.interrupts
 def test_a_grader_killed_mid_class_resumes_and_grades_everyone_once(tmp_path, capsys):
     """SIGKILL after the first student: the class CSV marks the others as not graded, and the
     rerun keeps the first result and grades the rest."""
     students = ["ada", "bo", "cy"]
     argv = _small_class(tmp_path, students)
     out = tmp_path / "out"
-    _grade_until(argv, lambda line: line.startswith("[1/3]"), lambda p: os.killpg(p.pid, 9))
+    # Held by the fault gate once its first result is saved, then killed: an event, not a time.
+    gate = Gate(tmp_path / "gate")
+    gate.hold("graded", 1)
+    process = _start_grading(argv, gate)
+    try:
+        gate.wait("graded", 1, process=process)
+    finally:
+        _kill_group(process)
     first = [s for s in students if (out / "results" / f"{s}.json").exists()]
-    assert first and len(first) < len(students), first
+    assert len(first) == 1, first
     assert main(["report", "--out", str(out), "--exercises", argv[3]]) == 1
     marked = {r["student"]: r for r in _long_rows(out)}
     assert set(marked) == set(students) and not list(out.glob(".*.tmp"))
@@ -412,29 +415,22 @@ def test_a_grader_killed_mid_class_resumes_and_grades_everyone_once(tmp_path, ca
     assert all(r["status"] == "passed" for r in rows), rows
 
 
-def _kill_a_worker(process: subprocess.Popen) -> None:
-    """SIGKILL one of the grader's pool workers (a child running multiprocessing's spawn)."""
-    children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
-    for pid in children:
-        with contextlib.suppress(OSError):
-            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes():
-                os.kill(int(pid), 9)
-                return
-    raise AssertionError(f"no pool worker among the grader's children {children}")
-
-
+@pytest.mark.interrupts
 def test_a_worker_that_dies_stops_no_other_student(tmp_path):
     """A pool worker killed mid-class: the pool is rebuilt, and every student is graded once."""
     students = ["ada", "bo", "cy", "dee"]
     argv = [*_small_class(tmp_path, students), "--jobs", "2"]
-    lines = []
-
-    def first_result(line: str) -> bool:
-        lines.append(line)
-        return line.startswith("[1/4]")
-
-    _grade_until(argv, first_result, _kill_a_worker)
-    printed = "".join(lines)
+    # The worker that takes bo is held before it grades him, killed there, and released.
+    gate = Gate(tmp_path / "gate")
+    gate.hold("grading", "bo")
+    process = _start_grading(argv, gate)
+    try:
+        [held] = gate.wait("grading", "bo", process=process)
+        os.kill(held["pid"], signal.SIGKILL)
+        gate.release("grading", "bo")
+        assert process.wait(timeout=900) == 0
+    finally:
+        _kill_group(process)
     rows = _long_rows(tmp_path / "out")
-    assert sorted(r["student"] for r in rows) == sorted(students * 2), printed
+    assert sorted(r["student"] for r in rows) == sorted(students * 2)
     assert all(r["status"] == "passed" for r in rows), rows
