@@ -52,4 +52,4 @@ plt.show()
 # The whole check in one line, for the record (and for the automated tests):
 problems = [f.name for f in packages + [maze, humanoid] if not f.ok]
 assert not problems, f"fix these first: {problems}"
-print("Setup complete.")
+print("All good: go on to notebook 01.")

@@ -9,6 +9,8 @@
 # %% [markdown]
 # # Exercise 00: two soft backups
 #
+# **Lesson:** `notebooks/02_maximum_entropy_rl.ipynb` (soft policy evaluation, improvement and iteration). Open it beside this sheet.
+#
 # This first exercise sheet has two small functions, so that the write-then-check loop is familiar before the real stages start. Fill in each cell marked `# YOUR CODE HERE`, run it, then run the check cell below it. A check prints ✅ when your function agrees with minisac's exact reference, and otherwise tells you which input it used, what it expected, what it got, and the mistake that most likely explains the difference.
 #
 # Conventions (the SAC paper's): the soft Q-value leaves out the current step's entropy,

@@ -9,6 +9,8 @@
 # %% [markdown]
 # # Exercise 01: the squashed Gaussian policy
 #
+# **Lesson:** `notebooks/01_gaussian_policies.ipynb`. Open it beside this sheet.
+#
 # SAC's actor is a network that outputs, for each state, a mean `loc` and a log standard deviation `log_std` per action dimension. The policy samples a Gaussian value $u = \mu + \sigma\,\varepsilon$ and acts with $a = \tanh(u) \in (-1, 1)$. In this sheet you write the five pieces the actor and the temperature update need, in the order they build on each other:
 #
 # 1. the Gaussian log-likelihood $\log \mathcal N(x;\mu,\sigma)$,

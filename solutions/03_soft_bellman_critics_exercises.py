@@ -9,6 +9,8 @@
 # %% [markdown]
 # # Exercise 03: the five SAC losses
 #
+# **Lesson:** `notebooks/03_soft_bellman_critics.ipynb`. Open it beside this sheet.
+#
 # Notebook 03 trains soft critics, actors and temperatures with `minisac.losses`. Here you write
 # those five pieces yourself, in their **discrete-action** form, where every expectation over
 # actions is an exact sum. Fill in each cell marked `# YOUR CODE HERE`, run it, then run the check

@@ -9,6 +9,8 @@
 # %% [markdown]
 # # Exercise 04: putting SAC together
 #
+# **Lesson:** `notebooks/04_sac_pointmaze.ipynb`. Open it beside this sheet.
+#
 # Exercise 03 gave you the five losses. Here you assemble them into **one SAC update**, write the
 # **hindsight relabelling** that notebook 04's maze agent relies on, and compute the
 # **Monte-Carlo soft return** that tells whether a critic overestimates. Fill in each cell marked

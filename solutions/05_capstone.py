@@ -9,6 +9,8 @@
 # %% [markdown]
 # # Exercise 05 — the capstone: your own SAC, from scratch, learning Pendulum
 #
+# **Lesson:** `notebooks/08_capstone.ipynb` (the capstone's lesson page). Open it beside this sheet.
+#
 # Until now you wrote SAC's equations and let minisac hold the rest. Here you write the rest:
 # the map to the environment's bounds, the two networks, the three continuous losses, the Polyak
 # average, the replay buffer, evaluation, the training loop and the agent that ties them
