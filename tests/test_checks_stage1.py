@@ -401,39 +401,88 @@ def _kurtosis(x: torch.Tensor) -> float:
     return float((z**4).mean())
 
 
+def _unit_terms(kind: str, loc, log_std, n: int, seed: int) -> tuple[torch.Tensor, int]:
+    """n independent units of a correct estimator, (n, *batch), and how many units an estimate
+    from n_samples = 4 averages: one sample each for plain Monte Carlo and for the Gaussian part
+    in closed form (Rao-Blackwellised), an antithetic pair for antithetic sampling."""
+    generator = torch.Generator().manual_seed(seed)
+    eps = torch.randn((n, *loc.shape), generator=generator, dtype=loc.dtype)
+
+    def minus_log_prob(e):
+        u = loc + log_std.exp() * e
+        return -(D.gaussian_log_prob(u, loc, log_std.exp()) - D.log1m_tanh_sq(u).sum(-1))
+
+    if kind == "plain":
+        return minus_log_prob(eps), 1
+    if kind == "antithetic":
+        return 0.5 * (minus_log_prob(eps) + minus_log_prob(-eps)), 2
+    u = loc + log_std.exp() * eps
+    return D.gaussian_entropy(log_std.exp()) + D.log1m_tanh_sq(u).sum(-1), 1
+
+
+def _kurtosis_of_average(units: torch.Tensor, k: int) -> float:
+    """The largest (over the batch) kurtosis of an average of k units: 3 + (κ_1 − 3)/k."""
+    z = (units - units.mean(0)) / units.std(0)
+    return float((3 + ((z**4).mean(0) - 3) / k).max())
+
+
+def _log_spread_se(kurtosis: float) -> float:
+    """Standard error of log s, s the standard deviation of SPREAD_ROWS values (delta method)."""
+    return math.sqrt((kurtosis - 1) / (4 * checks.SPREAD_ROWS))
+
+
+@pytest.mark.parametrize("kind", ["plain", "antithetic", "closed-form Gaussian part"])
 @pytest.mark.parametrize("seed", range(6))
-def test_an_estimator_with_the_wrong_number_of_samples_passes_with_probability_below_1e_6(seed):
-    """The spread test: SPREAD_ROWS estimates, each an average of k samples, spread by
-    s_k = s_1/√k. The sample standard deviation of m values is close to normal with relative
-    standard error √((κ_k − 1) / (4m)), κ_k = 3 + (κ_1 − 3)/k the kurtosis of a k-average. An
-    estimator with k ≤ n/2 or k ≥ 2n samples (n = SPREAD_SAMPLES) has ratio s_k/s_n ≥ √2 or
-    ≤ 1/√2, outside SPREAD_BAND by many standard errors; the right one is inside by as many."""
+def test_the_scaling_test_refuses_a_correct_estimator_with_probability_below_1e_6(seed, kind):
+    """A correct estimator's spread falls from n1 to n2 = SCALING_SAMPLES by √(n1/n2) = 0.25; it
+    is refused if the measured ratio exceeds SCALING_MAX = 0.5, log 2 above the truth in log s.
+    The pooled ratio is at least as concentrated as the worst entry's, bounded here."""
     loc, log_std = checks._entropy_inputs(seed)
-    d = loc.shape[-1]
-    row = checks._per_sample_entropy_terms(
-        loc.reshape(-1, d)[0], log_std.reshape(-1, d)[0], 200_000, seed
-    )["value"]
-    kappa_1 = _kurtosis(row)
-    n, m = checks.SPREAD_SAMPLES, checks.SPREAD_ROWS
-    low, high = checks.SPREAD_BAND
+    units, per_sample = _unit_terms(kind, loc, log_std, 20_000, seed)
+    n1, n2 = checks.SCALING_SAMPLES
+    se = math.hypot(
+        _log_spread_se(_kurtosis_of_average(units, n1 // per_sample)),
+        _log_spread_se(_kurtosis_of_average(units, n2 // per_sample)),
+    )
+    truth = 0.5 * math.log(n1 / n2)
+    assert norm.sf((math.log(checks.SCALING_MAX) - truth) / se) < 1e-6
 
-    def relative_se(k):
-        return math.sqrt((3 + (kappa_1 - 3) / k - 1) / (4 * m))
 
-    def z_outside(k):  # standard errors between the ratio's band edge and its true value
-        ratio = math.sqrt(n / k)
-        edge = high if ratio > 1 else low
-        return abs(edge - ratio) / (ratio * relative_se(k))
+@pytest.mark.parametrize("k", [1, 2, 200])
+@pytest.mark.parametrize("seed", range(6))
+def test_an_estimator_that_ignores_n_samples_passes_with_probability_below_1e_6(seed, k):
+    """An estimator that always averages k samples has the same spread at n1 and n2: ratio 1.
+    It passes only if the measured ratio is at most SCALING_MAX = 0.5, log 2 below the truth."""
+    loc, log_std = checks._entropy_inputs(seed)
+    units, _ = _unit_terms("plain", loc, log_std, 20_000, seed)
+    se = math.sqrt(2) * _log_spread_se(_kurtosis_of_average(units, k))
+    assert norm.cdf(math.log(checks.SCALING_MAX) / se) < 1e-6
 
-    assert norm.sf(z_outside(n // 2)) < 1e-6  # k = n/2: ratio √2, passes with p < 1e-6
-    assert norm.sf(z_outside(2 * n)) < 1e-6  # k = 2n: ratio 1/√2
-    assert 2 * norm.sf(min(high - 1, 1 - low) / relative_se(n)) < 1e-6  # the right one fails
+
+@pytest.mark.parametrize("kind", ["plain", "antithetic", "closed-form Gaussian part"])
+@pytest.mark.parametrize("seed", range(6))
+def test_the_unbiasedness_test_refuses_a_correct_estimator_with_probability_below_1e_3(seed, kind):
+    """Each of the at most 7·6·(1 + 2·4) = 378 entries (value, both gradients) must be within
+    ENTROPY_Z standard errors, the standard error at least the estimator's own measured spread
+    (SPREAD_ROWS estimates at n2). An entry fails only if that spread is measured (1 − δ) times
+    too small, or the error exceeds ENTROPY_Z·(1 − δ) true standard errors (normal, n = 20 000).
+    The gradients' units are bounded like the value's (here the value's kurtosis is used)."""
+    loc, log_std = checks._entropy_inputs(seed)
+    units, per_sample = _unit_terms(kind, loc, log_std, 20_000, seed)
+    n2 = checks.SCALING_SAMPLES[1]
+    se = _log_spread_se(_kurtosis_of_average(units, n2 // per_sample))
+    per_entry = min(
+        norm.cdf(math.log(1 - delta) / se) + 2 * norm.sf(checks.ENTROPY_Z * (1 - delta))
+        for delta in (0.1, 0.15, 0.2, 0.25, 0.3)
+    )
+    assert 378 * per_entry < 1e-3
 
 
 @pytest.mark.parametrize("seed", range(6))
 def test_a_non_reparameterised_gradient_passes_with_probability_below_1e_6(seed):
     """The gradient test accepts |ĝ − g| ≤ tol in every entry (tol = ENTROPY_Z standard errors
-    of the right estimator). With .sample(), ĝ_loc is an average of n values −ε/σ: normal with
+    of plain Monte Carlo or, if larger, of the estimator's own, measured by the check from
+    SPREAD_ROWS estimates: 20 % too large is 5 of that measurement's standard errors). With .sample(), ĝ_loc is an average of n values −ε/σ: normal with
     mean 0 and standard error 1/(σ√n); it passes only if every entry lands within tol of the
     exact g, so P(pass) ≤ min_j P(|N(0, se_j²) − g_j| ≤ tol) ≤ min_j Φ((tol − |g_j|)/se_j).
     With the correction under no_grad, ĝ_loc is exactly 0 and passes only if max_j |g_j| ≤ tol."""
@@ -441,8 +490,10 @@ def test_a_non_reparameterised_gradient_passes_with_probability_below_1e_6(seed)
     _, exact_grads = checks._value_and_grads(
         checks.tanh_normal_entropy, {"loc": loc, "log_std": log_std}
     )
-    tol = checks.entropy_tolerances(loc, log_std, seed)["loc"]
+    own = 1.0 / log_std.exp()  # with .sample(), each sample's loc-gradient is −ε/σ
+    # the check measures the estimator's own spread; allow it to come out 20 % too large
+    tol = checks.entropy_tolerances(loc, log_std, seed, {"loc": 1.2 * float(own.max())})["loc"]
     g = exact_grads["loc"].abs()
-    se = 1.0 / (log_std.exp() * math.sqrt(checks.ENTROPY_SAMPLES))
+    se = own / math.sqrt(checks.ENTROPY_SAMPLES)
     assert float(norm.cdf(((tol - g) / se).min())) < 1e-6  # .sample()
     assert float(g.max()) > tol  # no_grad correction: fails with certainty

@@ -811,13 +811,24 @@ def _squashed_nonfinite_cause(values: np.ndarray) -> str:
 # ----------------------------------------------------------------------------------------------
 _HERMITE_NODES, _HERMITE_WEIGHTS = np.polynomial.hermite_e.hermegauss(120)
 
-# The statistical tests: a correct estimator's answer is within ENTROPY_Z standard errors of the
-# exact value in every entry (two-sided normal tail 2e-9 per entry), and an average of n samples
-# spreads like std(log π)/√n within SPREAD_BAND. tests/test_checks_stage1.py computes, for the
-# wrong estimators, the probability of passing anyway: at most 1e-6 on every seed it tries.
+# The statistical tests hold for every correct estimator, whatever its variance: plain Monte
+# Carlo, antithetic pairs, a Gaussian part in closed form (Rao-Blackwellised), a deterministic
+# quadrature. Each is judged against its own spread, measured from SPREAD_ROWS independent
+# estimates of the whole batch, never against plain Monte Carlo's:
+# - unbiasedness: an estimate from ENTROPY_SAMPLES samples, value and gradient, is within
+#   ENTROPY_Z standard errors of the exact value in every entry, the standard error being the
+#   larger of plain Monte Carlo's and the estimator's own (from its spread at n = 64, scaled by
+#   1/√n). Normal tail 2e-9 per entry; with at most 7·6·(1 + 2·4) = 378 entries and a standard
+#   error measured to a few percent, the false-alarm rate is below 1e-4 for any seed.
+# - convergence: the spread at n2 = SCALING_SAMPLES[1] is at most SCALING_MAX times the spread
+#   at n1 = SCALING_SAMPLES[0]. An error that falls like 1/√n (or faster) gives √(n1/n2) = 0.25,
+#   an estimator that ignores n_samples gives 1. tests/test_checks_stage1.py computes both
+#   error rates on several seeds.
 ENTROPY_SAMPLES = 20_000
 ENTROPY_Z = 6.0
-SPREAD_SAMPLES, SPREAD_ROWS, SPREAD_BAND = 4, 2_000, (0.85, 1.15)
+SPREAD_ROWS = 300
+SCALING_SAMPLES, SCALING_MAX = (4, 64), 0.5
+DETERMINISTIC_SPREAD = 1e-12  # below this an estimator is deterministic (a closed form)
 
 
 def tanh_normal_entropy(loc: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -865,11 +876,30 @@ def _entropy_inputs(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
     return loc, log_std
 
 
-def entropy_tolerances(loc: torch.Tensor, log_std: torch.Tensor, seed: int) -> dict[str, float]:
-    """ENTROPY_Z standard errors of an ENTROPY_SAMPLES average: value and both gradients."""
-    terms = _per_sample_entropy_terms(loc, log_std, ENTROPY_SAMPLES, seed + 1)
+def plain_monte_carlo_std(loc: torch.Tensor, log_std: torch.Tensor, seed: int) -> dict[str, float]:
+    """Plain Monte Carlo's per-sample standard deviation: value and both gradients (max entry)."""
+    terms = _per_sample_entropy_terms(loc, log_std, ENTROPY_SAMPLES, seed)
+    return {key: float(t.std(0).max()) for key, t in terms.items()}
+
+
+def entropy_tolerances(
+    loc: torch.Tensor,
+    log_std: torch.Tensor,
+    seed: int,
+    own_std: dict[str, float] | None = None,
+) -> dict[str, float]:
+    """ENTROPY_Z standard errors of an ENTROPY_SAMPLES estimate: value and both gradients.
+
+    The per-sample standard deviation is the larger of plain Monte Carlo's and ``own_std``,
+    the estimator's own (its spread at n samples times √n), so that an estimator with a larger
+    spread than plain Monte Carlo's is not refused for it.
+    """
+    plain = plain_monte_carlo_std(loc, log_std, seed + 1)
+    own = own_std or {}
     root_n = math.sqrt(ENTROPY_SAMPLES)
-    return {key: ENTROPY_Z * float(t.std(0).max()) / root_n + 1e-6 for key, t in terms.items()}
+    return {
+        key: ENTROPY_Z * max(std, own.get(key, 0.0)) / root_n + 1e-6 for key, std in plain.items()
+    }
 
 
 def _entropy_shape_mistakes(batch, shape, n) -> dict[str, tuple]:
@@ -904,19 +934,19 @@ def _entropy_grad_mistakes(loc: torch.Tensor) -> dict[str, dict[str, torch.Tenso
 def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
     """``fn(loc, log_std, n_samples) -> Ĥ``: a Monte-Carlo estimate of the TanhNormal entropy.
 
-    ``Ĥ = −(1/n) Σ_i log π(a_i)`` over ``n`` reparameterised samples, shape = batch shape.
-    Checked: the value against the exact entropy (:func:`tanh_normal_entropy`) and the gradient
-    with respect to ``loc`` and ``log_std`` against the exact entropy's gradient, each within
-    ENTROPY_Z standard errors; then that an estimate from n_samples = 4 spreads like an average
-    of 4 samples (so n_samples is neither ignored nor replaced by another number). A value that
-    is off for no known reason is first put to that spread test, to name an ignored n_samples.
+    ``Ĥ = −(1/n) Σ_i log π(a_i)`` over ``n`` reparameterised samples, shape = batch shape, or
+    any other unbiased estimator whose error falls like 1/√n (antithetic pairs, the Gaussian
+    part in closed form, ...). Checked, in this order: that the spread of SPREAD_ROWS
+    estimates falls from n1 to n2 = SCALING_SAMPLES as 1/√n does (so n_samples is used); then
+    the value against the exact entropy (:func:`tanh_normal_entropy`) and the gradient with
+    respect to ``loc`` and ``log_std`` against the exact entropy's gradient, each within
+    ENTROPY_Z standard errors, of plain Monte Carlo or the estimator's own if larger.
     """
     name = "entropy_estimate"
     loc, log_std = _entropy_inputs(seed)
     shape, batch, n = tuple(loc.shape), tuple(loc.shape[:-1]), ENTROPY_SAMPLES
     inputs = f"loc, log_std of shape {_fmt_shape(shape)} (seed {seed}) and n_samples={n}"
     exact, exact_grads = _value_and_grads(tanh_normal_entropy, {"loc": loc, "log_std": log_std})
-    tol = entropy_tolerances(loc, log_std, seed)
 
     leaves = {"log_std": _leaf(log_std), "loc": _leaf(loc)}
     with torch.random.fork_rng():
@@ -924,24 +954,25 @@ def check_entropy_estimate(fn: Callable, seed: int = 0) -> None:
         args = {"loc": leaves["loc"], "log_std": leaves["log_std"]}
         got = _require_tensor(name, _call_unchanged(name, fn, args, n))
     _check_shape(name, got, batch, _entropy_shape_mistakes(batch, shape, n))
-    exact_np = to_numpy(exact)
-    if np.allclose(to_numpy(got), n * exact_np, rtol=0.05, atol=n * tol["value"]):
+    plain_tol = entropy_tolerances(loc, log_std, seed)
+    if np.allclose(to_numpy(got), n * to_numpy(exact), rtol=0.05, atol=n * plain_tol["value"]):
         raise CheckFailed(
             f"{name}: your estimate is about n_samples = {n} times the entropy for {inputs}.\n"
             "Likely mistake: you summed −log π over the samples instead of averaging."
         )
-    try:
-        _compare_entropy_value(name, got, exact, log_std, tol["value"], inputs)
-    except CheckFailed as err:
-        if "Likely mistake" not in str(err):  # no known formula mistake: the sample count?
-            _check_entropy_spread(name, fn, loc, log_std, seed)
-        raise
+    low_n, high_n = SCALING_SAMPLES
+    spread_low = _entropy_spreads(name, fn, loc, log_std, low_n, seed + 3)
+    spread_high = _entropy_spreads(name, fn, loc, log_std, high_n, seed + 4)
+    _check_entropy_scaling(name, spread_low, spread_high, loc)
+    own_std = {key: float(s.max()) * math.sqrt(high_n) for key, s in spread_high.items()}
+    tol = entropy_tolerances(loc, log_std, seed, own_std)
+    _compare_entropy_value(name, got, exact, log_std, tol["value"], inputs)
     _compare_entropy_gradients(name, got, leaves, exact_grads, tol, inputs)
-    _check_entropy_spread(name, fn, loc, log_std, seed)
     passed(
         name,
         f"within {tol['value']:.3f} nats of the exact entropy, its gradient within "
-        f"{max(tol['loc'], tol['log_std']):.3f} of the exact gradient, with n_samples samples",
+        f"{max(tol['loc'], tol['log_std']):.3f} of the exact gradient, its error falling like "
+        "1/√n_samples",
     )
 
 
@@ -952,7 +983,7 @@ def _compare_entropy_value(name, got, exact, log_std, tol: float, inputs: str) -
         name,
         got,
         exact,
-        inputs=inputs,
+        inputs=f"{inputs}, within {ENTROPY_Z:g} standard errors",
         atol=tol,
         rtol=0.0,
         mistakes={
@@ -966,8 +997,7 @@ def _compare_entropy_value(name, got, exact, log_std, tol: float, inputs: str) -
         },
         hint=(
             "draw u = loc + σ·ε with ε of shape (n_samples, *loc.shape), compute log π of "
-            "a = tanh(u) from u, and return −log π averaged over dimension 0. An estimate "
-            "from only a few samples would also miss by this much."
+            "a = tanh(u) from u, and return −log π averaged over dimension 0."
         ),
     )
 
@@ -997,32 +1027,51 @@ def _compare_entropy_gradients(name, got, leaves, exact_grads, tol, inputs) -> N
         )
 
 
-def _check_entropy_spread(name: str, fn: Callable, loc, log_std, seed: int) -> None:
-    """SPREAD_ROWS estimates from n = SPREAD_SAMPLES must spread like an n-sample average."""
-    d = loc.shape[-1]
-    row_loc, row_log_std = loc.reshape(-1, d)[0], log_std.reshape(-1, d)[0]  # (d,)
-    n, rows = SPREAD_SAMPLES, SPREAD_ROWS
-    one_sample = _per_sample_entropy_terms(row_loc, row_log_std, ENTROPY_SAMPLES, seed + 2)
-    expected_spread = float(one_sample["value"].std()) / math.sqrt(n)
+def _entropy_spreads(name: str, fn: Callable, loc, log_std, n: int, seed: int) -> dict:
+    """The spread (standard deviation over SPREAD_ROWS independent estimates from n samples)
+    of the estimate, shape batch, and of its gradients, shape (*batch, d)."""
+    rows, shape = SPREAD_ROWS, tuple(loc.shape)
+    leaves = {
+        "loc": loc.expand(rows, *shape).clone().requires_grad_(True),
+        "log_std": log_std.expand(rows, *shape).clone().requires_grad_(True),
+    }
     with torch.random.fork_rng():
-        torch.manual_seed(seed + 3)
-        args = {
-            "loc": row_loc.expand(rows, d).clone(),
-            "log_std": row_log_std.expand(rows, d).clone(),
-        }
-        got = _require_tensor(name, _call_unchanged(name, fn, args, n))
-    if tuple(got.shape) != (rows,):
-        raise CheckFailed(f"{name}: expected shape ({rows},) for loc of shape ({rows}, {d}).")
-    spread = float(to_numpy(got).std())
-    ratio = spread / expected_spread
-    if SPREAD_BAND[0] <= ratio <= SPREAD_BAND[1] or spread < 1e-12:
-        return  # a deterministic answer (a closed form) is judged by its value next
-    implied = (float(one_sample["value"].std()) / max(spread, 1e-300)) ** 2
+        torch.manual_seed(seed)
+        got = _require_tensor(name, _call_unchanged(name, fn, dict(leaves), n))
+    if tuple(got.shape) != (rows, *shape[:-1]):
+        raise CheckFailed(
+            f"{name}: expected shape {_fmt_shape((rows, *shape[:-1]))} for loc of shape "
+            f"{_fmt_shape((rows, *shape))}, got {_fmt_shape(got.shape)}."
+        )
+    spreads = {"value": got.detach().std(0)}
+    grads = [None, None]
+    if got.requires_grad:
+        grads = torch.autograd.grad(got.sum(), list(leaves.values()), allow_unused=True)
+    for (key, leaf), grad in zip(leaves.items(), grads, strict=True):
+        spreads[key] = torch.zeros_like(leaf[0]) if grad is None else grad.std(0)
+    return spreads
+
+
+def _check_entropy_scaling(name: str, spread_low: dict, spread_high: dict, loc) -> None:
+    """The estimate's spread must fall from n1 to n2 samples by SCALING_MAX or more.
+
+    The ratio pools the batch: √(Σ s(n2)² / Σ s(n1)²). An error that falls like 1/√n gives
+    √(n1/n2); one that does not depend on n_samples gives 1. A deterministic estimate (a
+    closed form) has no spread and is judged by its value.
+    """
+    low, high = spread_low["value"], spread_high["value"]
+    if float(low.max()) < DETERMINISTIC_SPREAD:
+        return
+    ratio = math.sqrt(float((high**2).sum() / (low**2).sum()))
+    if ratio <= SCALING_MAX:
+        return
+    n1, n2 = SCALING_SAMPLES
     raise CheckFailed(
-        f"{name}: with n_samples={n}, {rows} estimates of one entropy (loc = "
-        f"{_short(row_loc)}, log_std = {_short(row_log_std)}) spread by {spread:.4f}; an "
-        f"average of {n} samples spreads by {expected_spread:.4f}. Yours spread like an average "
-        f"of about {implied:.3g} samples.\n"
+        f"{name}: {SPREAD_ROWS} estimates of each entropy (loc of shape "
+        f"{_fmt_shape(loc.shape)}) spread by {float(low.mean()):.4f} on average with "
+        f"n_samples={n1} and by {float(high.mean()):.4f} with n_samples={n2}: a ratio of "
+        f"{ratio:.2f}. An estimate from n samples has an error that falls like 1/√n, a ratio of "
+        f"√({n1}/{n2}) = {math.sqrt(n1 / n2):.2f}.\n"
         "Likely mistake: n_samples is ignored (or replaced by another number); draw exactly "
         "n_samples samples, ε of shape (n_samples, *loc.shape)."
     )

@@ -3,6 +3,7 @@ correction, the squashed log-prob and the Monte-Carlo entropy."""
 
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch.distributions import Independent, Normal
@@ -325,6 +326,35 @@ def entropy_sum_over_len(loc, log_std, n_samples):
     return -log_probs.sum(0) / log_probs.shape[0]
 
 
+def entropy_antithetic(loc, log_std, n_samples):
+    """Antithetic pairs ε and −ε (one plain sample more when n_samples is odd): n samples."""
+    half = torch.randn(n_samples // 2, *loc.shape, dtype=loc.dtype)
+    odd = torch.randn(n_samples % 2, *loc.shape, dtype=loc.dtype)
+    eps = torch.cat([half, -half, odd])
+    return -_log_prob(loc + log_std.exp() * eps, loc, log_std).mean(0)
+
+
+def entropy_gaussian_part_closed_form(loc, log_std, n_samples):
+    """Rao-Blackwellised: H(u) in closed form, only E[Σ log(1 − tanh²u)] by Monte Carlo.
+
+    Its spread is LARGER than plain Monte Carlo's for these inputs: −log N(u) and the tanh
+    correction are negatively correlated, and plain Monte Carlo gains from the cancellation.
+    """
+    u = loc + log_std.exp() * torch.randn(n_samples, *loc.shape, dtype=loc.dtype)
+    return D.gaussian_entropy(log_std.exp()) + D.log1m_tanh_sq(u).sum(-1).mean(0)
+
+
+def entropy_quadrature(loc, log_std, n_samples):
+    """No sampling: H(u) in closed form and each coordinate's E[log(1 − tanh²u)] by a 40-node
+    Gauss–Hermite sum; deterministic, so n_samples is not needed."""
+    nodes, weights = np.polynomial.hermite_e.hermegauss(40)
+    nodes = torch.as_tensor(nodes, dtype=loc.dtype)
+    weights = torch.as_tensor(weights / math.sqrt(2 * math.pi), dtype=loc.dtype)
+    u = loc[..., None] + log_std.exp()[..., None] * nodes
+    correction = (D.log1m_tanh_sq(u) * weights).sum(-1)
+    return D.gaussian_entropy(log_std.exp()) + correction.sum(-1)
+
+
 def _entropy_with(n_used=None, sample=False, detach_correction=False):
     def estimate(loc, log_std, n_samples):
         n = n_samples if n_used is None else n_used
@@ -343,6 +373,9 @@ ENTROPY = Suite(
         "Normal.rsample and TanhTransform": entropy_distributions,
         "a loop over chunks": entropy_chunked_loop,
         "sum / len": entropy_sum_over_len,
+        "antithetic pairs (lower spread)": entropy_antithetic,
+        "Gaussian part in closed form (higher spread)": entropy_gaussian_part_closed_form,
+        "Gauss–Hermite quadrature (no spread)": entropy_quadrature,
     },
     bugs={
         "sign": Bug(lambda m, s, n: -_entropy_with()(m, s, n), "sign is flipped"),
