@@ -402,6 +402,36 @@ register(
 
 
 # ----------------------------------------------------------------------------------------------
+# strip-snapshots
+# ----------------------------------------------------------------------------------------------
+def add_strip_snapshots_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folders", nargs="+", help="run folders, or folders of runs (e.g. results)")
+
+
+def run_strip_snapshots(args: argparse.Namespace) -> int:
+    """Drop the optimiser states from every snapshot and checkpoint under the folders."""
+    from minisac.runio import files_to_strip, strip_optimizer_states
+
+    paths = [path for folder in args.folders for path in files_to_strip(folder)]
+    stripped = 0
+    for path in paths:
+        before = path.stat().st_size
+        if strip_optimizer_states(path):
+            stripped += 1
+            print(f"stripped {path}: {before / 1e6:.1f} -> {path.stat().st_size / 1e6:.1f} MB")
+    print(f"{stripped} of {len(paths)} snapshots and checkpoints stripped (the others had none)")
+    return 0
+
+
+register(
+    "strip-snapshots",
+    add_strip_snapshots_arguments,
+    run_strip_snapshots,
+    "drop the optimiser states from a run's snapshots and checkpoint, before shipping it",
+)
+
+
+# ----------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="minisac", description="minisac: Soft Actor-Critic")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -126,6 +126,36 @@ def snapshot_steps(run_dir: str | Path) -> list[int]:
     return sorted(int(p.stem.removeprefix("step_")) for p in Path(run_dir).glob("snapshots/*.pt"))
 
 
+def files_to_strip(root: str | Path) -> list[Path]:
+    """Every agent snapshot (``snapshots/step_*.pt``) and ``checkpoint.pt`` under ``root``."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"{root} is not a folder; give a run folder or a folder of runs.")
+    return sorted([*root.rglob("snapshots/step_*.pt"), *root.rglob("checkpoint.pt")])
+
+
+def strip_optimizer_states(path: str | Path) -> bool:
+    """Drop the agent's optimiser states (its ``*_optimizer`` entries) from one file, in place.
+
+    The networks, log α and everything else are copied unchanged (bit for bit), so acting,
+    evaluating and querying the critic give the same numbers, and the file shrinks to about a
+    third. A stripped ``checkpoint.pt`` still resumes: ``train --resume`` warns that Adam
+    restarts from zero. Returns False (and leaves the file alone) when there was nothing to drop.
+    """
+    path = Path(path)
+    state = torch.load(path, weights_only=False)
+    if not isinstance(state, dict) or not isinstance(state.get("agent"), dict):
+        raise ValueError(
+            f"{path} is not a minisac snapshot or checkpoint (no 'agent' state in it); "
+            "strip only the files that `minisac train` wrote."
+        )
+    if not any(key.endswith("_optimizer") for key in state["agent"]):
+        return False
+    state["agent"] = {k: v for k, v in state["agent"].items() if not k.endswith("_optimizer")}
+    atomic_save(state, path)
+    return True
+
+
 # ----------------------------------------------------------------------------------------------
 # CSV logs
 # ----------------------------------------------------------------------------------------------

@@ -512,7 +512,7 @@ def _restore(run: _Run) -> bool:
     if "actor_optimizer" not in ckpt["agent"]:
         warnings.warn(
             f"{run_dir / CHECKPOINT} holds the networks only, no optimiser state (a shipped "
-            f"checkpoint, stripped by tools/strip_snapshot_optimizers.py): resuming at step "
+            f"checkpoint, stripped by `minisac strip-snapshots`): resuming at step "
             f"{ckpt['step']} restarts Adam's moment estimates from zero, so the run will not "
             f"match an uninterrupted one exactly.",
             stacklevel=4,  # the caller of train()

@@ -99,6 +99,14 @@ def test_evaluate_refuses_a_folder_without_checkpoint(tmp_path, capsys):
     assert code == 2 and "no checkpoint.pt" in err
 
 
+def test_strip_snapshots_refuses_a_missing_folder_and_a_foreign_file(tmp_path, capsys):
+    code, err = run_cli(["strip-snapshots", str(tmp_path / "missing")], capsys)
+    assert code == 2 and "is not a folder" in err
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "checkpoint.pt")
+    code, err = run_cli(["strip-snapshots", str(tmp_path)], capsys)
+    assert code == 2 and "is not a minisac snapshot or checkpoint" in err
+
+
 def test_verbs_are_registered_and_extensible():
     assert {"train", "evaluate"} <= set(COMMANDS)
     register("hello", lambda p: p.add_argument("--name"), lambda a: 0, "say hello")

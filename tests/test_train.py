@@ -4,7 +4,6 @@ import csv
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -198,14 +197,15 @@ def test_find_results_dir_looks_in_the_folder_and_above(tmp_path):
 
 
 def test_a_stripped_checkpoint_resumes_with_a_warning(tmp_path):
-    """A shipped checkpoint holds the networks only (tools/strip_snapshot_optimizers.py): its
+    """A shipped checkpoint holds the networks only (`minisac strip-snapshots`): its
     evaluation is unchanged, and resuming it says that Adam restarts."""
     config = tiny(tmp_path / "run", steps=400)
     train(config, stop_after=200)
     before = torch.load(tmp_path / "run/checkpoint.pt", weights_only=False)
-    tool = Path(__file__).resolve().parents[1] / "tools" / "strip_snapshot_optimizers.py"
-    done = subprocess.run([sys.executable, tool, tmp_path], capture_output=True, text=True)
+    command = [sys.executable, "-m", "minisac", "strip-snapshots", str(tmp_path)]
+    done = subprocess.run(command, capture_output=True, text=True)
     assert done.returncode == 0 and "stripped" in done.stdout, done.stderr
+    assert "1 of 1 snapshots and checkpoints stripped" in done.stdout
     after = torch.load(tmp_path / "run/checkpoint.pt", weights_only=False)
     assert not [k for k in after["agent"] if k.endswith("_optimizer")]
     for name in ("actor", "critic", "critic_target"):
