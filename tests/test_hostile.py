@@ -338,9 +338,10 @@ def _small_class(tmp_path: Path, students: list[str]) -> list[str]:
     return [*argv, "--out", str(tmp_path / "out"), "--timeout", "20", "--seed", "7"]
 
 
-def _grade_until(argv: list[str], line_wanted, kill) -> None:
+def _grade_until(argv: list[str], line_wanted, kill) -> str:
     """Run ``grade`` in a process of its own; when a printed line satisfies ``line_wanted``,
-    call ``kill(process)`` and wait for it to end (an event: a line, never the clock)."""
+    call ``kill(process)`` and wait for it to end (an event: a line, never the clock).
+    Returns what it printed from that line on."""
     process = subprocess.Popen(
         [sys.executable, "-m", "minisac.grade", *argv], stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True, start_new_session=True,
@@ -351,7 +352,7 @@ def _grade_until(argv: list[str], line_wanted, kill) -> None:
             if line_wanted(line):
                 kill(process)
                 break
-        process.stdout.read()
+        return line + process.stdout.read()
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, 9)
@@ -407,8 +408,18 @@ def test_a_worker_that_dies_stops_no_other_student(tmp_path):
         lines.append(line)
         return line.startswith("[1/4]")
 
-    _grade_until(argv, first_result, _kill_a_worker)
-    printed = "".join(lines)
+    rest = _grade_until(argv, first_result, _kill_a_worker)
+    printed = "".join(lines) + rest
+    assert "a grading worker died" in rest, printed
     rows = _long_rows(tmp_path / "out")
     assert sorted(r["student"] for r in rows) == sorted(students * 2), printed
     assert all(r["status"] == "passed" for r in rows), rows
+
+
+def test_the_job_folders_tmpfs_has_a_size_cap():
+    """bubblewrap's --size comes right before the --tmpfs of the sandbox's /tmp."""
+    argv = isolation.bwrap_argv(
+        "bwrap", minisac_dir="/m", package_copy="/p", sandbox_copies="/c", extra=[], tmp_mb=5
+    )
+    at = argv.index("--tmpfs")
+    assert argv[at - 2 : at + 2] == ["--size", str(5 * 1024 * 1024), "--tmpfs", "/tmp"]
