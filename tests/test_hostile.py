@@ -423,3 +423,27 @@ def test_the_job_folders_tmpfs_has_a_size_cap():
     )
     at = argv.index("--tmpfs")
     assert argv[at - 2 : at + 2] == ["--size", str(5 * 1024 * 1024), "--tmpfs", "/tmp"]
+
+
+def test_a_submission_that_stopped_the_grader_twice_is_left_ungraded(tmp_path, capsys):
+    """Two grading attempts noted without a result: the rerun records it as not graded (and
+    says so), grades nobody twice, and exits with 1; --student tries it again."""
+    import json
+
+    argv = _small_class(tmp_path, ["ada", "bo"])
+    assert main(argv) == 0
+    results = tmp_path / "out" / "results"
+    key = json.loads((results / "bo.json").read_text())["key"]
+    (results / "bo.json").unlink()
+    (results / "bo.started").write_text(json.dumps({"key": key, "attempts": 2}))
+    capsys.readouterr()
+    assert main(argv) == 1
+    printed = capsys.readouterr()
+    assert "ada: 5/5 (cached)" in printed.out and "not graded" in printed.err
+    rows = {r["student"]: r for r in _long_rows(tmp_path / "out")}
+    assert rows["ada"]["status"] == "passed"
+    assert rows["bo"]["status"] == "ungraded" and "stopped 2 times" in rows["bo"]["message"]
+    assert main([*argv, "--student", "bo"]) == 0
+    rows = _long_rows(tmp_path / "out")
+    assert sorted(r["student"] for r in rows) == ["ada", "ada", "bo", "bo"]
+    assert all(r["status"] == "passed" for r in rows), rows

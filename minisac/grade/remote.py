@@ -545,8 +545,8 @@ class Session:
             )
         if special == "file":
             raise SandboxDiskFull(
-                f"your code wrote a file larger than the limit of {self.limits.file_mb} MB "
-                f"({message})"
+                f"your code wrote more than {self.limits.file_mb} MB to one file (what it prints "
+                f"counts too: stdout and stderr are files) ({message})"
             )
         if special == "exit":
             raise SandboxExit(f"your code called sys.exit() / raised SystemExit ({message})")
