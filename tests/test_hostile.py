@@ -365,12 +365,14 @@ def _small_class(tmp_path: Path, students: list[str]) -> list[str]:
     return [*argv, "--out", str(tmp_path / "out"), "--timeout", "20", "--seed", "7"]
 
 
-def _start_grading(argv: list[str], gate: Gate) -> subprocess.Popen:
-    """``grade`` in a process group of its own, reporting to the fault gate ``gate``."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "minisac.grade", *argv], stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL, start_new_session=True, env={**os.environ, **gate.env()},
-    )  # fmt: skip
+def _start_grading(argv: list[str], gate: Gate, log: Path) -> subprocess.Popen:
+    """``grade`` in a process group of its own, reporting to the fault gate ``gate``; what it
+    prints goes to ``log``."""
+    with log.open("w") as out:
+        return subprocess.Popen(
+            [sys.executable, "-m", "minisac.grade", *argv], stdout=out, stderr=subprocess.STDOUT,
+            start_new_session=True, env={**os.environ, **gate.env(), "PYTHONUNBUFFERED": "1"},
+        )  # fmt: skip
 
 
 def _kill_group(process: subprocess.Popen) -> None:
@@ -393,9 +395,10 @@ def test_a_grader_killed_mid_class_resumes_and_grades_everyone_once(tmp_path, ca
     # Held by the fault gate once its first result is saved, then killed: an event, not a time.
     gate = Gate(tmp_path / "gate")
     gate.hold("graded", 1)
-    process = _start_grading(argv, gate)
+    log = tmp_path / "grade.log"
+    process = _start_grading(argv, gate, log)
     try:
-        gate.wait("graded", 1, process=process)
+        gate.wait("graded", 1, process=process, log=log)
     finally:
         _kill_group(process)
     first = [s for s in students if (out / "results" / f"{s}.json").exists()]
@@ -423,14 +426,49 @@ def test_a_worker_that_dies_stops_no_other_student(tmp_path):
     # The worker that takes bo is held before it grades him, killed there, and released.
     gate = Gate(tmp_path / "gate")
     gate.hold("grading", "bo")
-    process = _start_grading(argv, gate)
+    log = tmp_path / "grade.log"
+    process = _start_grading(argv, gate, log)
     try:
-        [held] = gate.wait("grading", "bo", process=process)
+        [held] = gate.wait("grading", "bo", process=process, log=log)
         os.kill(held["pid"], signal.SIGKILL)
         gate.release("grading", "bo")
-        assert process.wait(timeout=900) == 0
+        assert process.wait(timeout=900) == 0, log.read_text()
     finally:
         _kill_group(process)
+    assert "a grading worker died" in log.read_text()
     rows = _long_rows(tmp_path / "out")
     assert sorted(r["student"] for r in rows) == sorted(students * 2)
+    assert all(r["status"] == "passed" for r in rows), rows
+
+
+def test_the_job_folders_tmpfs_has_a_size_cap():
+    """bubblewrap's --size comes right before the --tmpfs of the sandbox's /tmp."""
+    argv = isolation.bwrap_argv(
+        "bwrap", minisac_dir="/m", package_copy="/p", sandbox_copies="/c", extra=[], tmp_mb=5
+    )
+    at = argv.index("--tmpfs")
+    assert argv[at - 2 : at + 2] == ["--size", str(5 * 1024 * 1024), "--tmpfs", "/tmp"]
+
+
+def test_a_submission_that_stopped_the_grader_twice_is_left_ungraded(tmp_path, capsys):
+    """Two grading attempts noted without a result: the rerun records it as not graded (and
+    says so), grades nobody twice, and exits with 1; --student tries it again."""
+    import json
+
+    argv = _small_class(tmp_path, ["ada", "bo"])
+    assert main(argv) == 0
+    results = tmp_path / "out" / "results"
+    key = json.loads((results / "bo.json").read_text())["key"]
+    (results / "bo.json").unlink()
+    (results / "bo.started").write_text(json.dumps({"key": key, "attempts": 2}))
+    capsys.readouterr()
+    assert main(argv) == 1
+    printed = capsys.readouterr()
+    assert "ada: 5/5 (cached)" in printed.out and "not graded" in printed.err
+    rows = {r["student"]: r for r in _long_rows(tmp_path / "out")}
+    assert rows["ada"]["status"] == "passed"
+    assert rows["bo"]["status"] == "ungraded" and "stopped 2 times" in rows["bo"]["message"]
+    assert main([*argv, "--student", "bo"]) == 0
+    rows = _long_rows(tmp_path / "out")
+    assert sorted(r["student"] for r in rows) == ["ada", "ada", "bo", "bo"]
     assert all(r["status"] == "passed" for r in rows), rows
