@@ -1,12 +1,14 @@
 # The two commands a newcomer needs (see README.md):
 #   make course   set everything up and open the course in JupyterLab
 #   make test     set everything up if needed and run every test
+# and for contributors (see CONTRIBUTING.md):
+#   make check    lint and the fast tests (under 3 minutes on 2 cores), before each commit
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: course test setup browser lint exercises notebooks portability gallery stress clean
+.PHONY: course test check setup browser lint exercises notebooks portability gallery stress clean
 
 JUPYTER_CONFIG := tools/jupyter/lab_overrides.json tools/jupyter/minisac_server_config.json
 
@@ -42,6 +44,12 @@ course: setup
 test: setup
 	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/
 	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest --nbval notebooks/ --nbval-current-env --nbval-sanitize-with notebooks/nbval_sanitize.cfg -p no:cacheprovider
+
+# The fast tier for contributors, under 3 minutes on 2 cores: lint, then every test not marked
+# `slow` (the unit tests, the checks and the mutation suite; no notebooks, no browser, no
+# training runs). `make test` runs everything, the slow tests included.
+check: lint
+	MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/ -m "not slow" --ignore=tests/e2e -p no:cacheprovider -q
 
 lint: setup
 	$(BIN)/ruff check minisac tests bench tools notebooks solutions
