@@ -78,9 +78,10 @@ SLOW_TESTS = {
 
 
 def _is_slow(item: pytest.Item) -> bool:
-    file = Path(str(item.fspath)).name
+    path = Path(str(item.fspath))
     name = getattr(item, "originalname", None) or item.name
-    return file in SLOW_FILES or name in SLOW_TESTS.get(file, {})
+    in_browser = "e2e" in path.parent.parts  # tests/e2e drive JupyterLab in Chromium
+    return in_browser or path.name in SLOW_FILES or name in SLOW_TESTS.get(path.name, {})
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
