@@ -58,8 +58,9 @@ LAYERS = {
 
 # Cycles (strongly connected sets of modules) that exist today.
 KNOWN_CYCLES = {
-    # run_sweep(backend="ray") imports sweep_ray lazily; sweep_ray builds on sweep's backend
-    # protocol and run helpers. Breaking it needs a backend registry that the CLI fills.
+    # run_sweep(backend="ray") imports sweep_ray lazily; sweep_ray builds on sweep's run helpers
+    # (RunPlan, execute_run, run_state, ...). Breaking it: move those helpers to a module that
+    # both import, or let sweep_ray register its backend.
     frozenset({"minisac.sweep", "minisac.sweep_ray"}),
     # check/__init__ imports display at its end; display imports CheckFailed from the package.
     frozenset({"minisac.check", "minisac.check.display"}),
