@@ -447,3 +447,27 @@ def test_a_submission_that_stopped_the_grader_twice_is_left_ungraded(tmp_path, c
     rows = _long_rows(tmp_path / "out")
     assert sorted(r["student"] for r in rows) == ["ada", "ada", "bo", "bo"]
     assert all(r["status"] == "passed" for r in rows), rows
+
+
+def test_an_interrupted_grader_still_writes_the_class_csv(tmp_path, monkeypatch):
+    """Ctrl-C while the second student is graded: the CSV is written with the students not
+    graded marked, and the interruption is not counted as a death against that student."""
+    from minisac.grade import runner
+
+    real = runner.Grader.grade_student
+
+    def grade_student(self, name, files):
+        if name == "bo":
+            raise KeyboardInterrupt  # as Ctrl-C would, in the middle of bo's grading
+        return real(self, name, files)
+
+    monkeypatch.setattr(runner.Grader, "grade_student", grade_student)
+    students = ["ada", "bo", "cy"]
+    argv = _small_class(tmp_path, students)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    rows = {r["student"]: r for r in _long_rows(out)}
+    assert rows["ada"]["status"] == "passed"
+    assert rows["bo"]["status"] == rows["cy"]["status"] == "ungraded"
+    assert not list((out / "results").glob("*.started")), "the interruption counted as a death"

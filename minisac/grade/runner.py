@@ -592,6 +592,15 @@ def start_attempt(marker: Path, key: str) -> None:
     _write_atomic(marker, json.dumps({"key": key, "attempts": attempts(marker, key) + 1}))
 
 
+def undo_attempt(marker: Path, key: str, before: int) -> None:
+    """Forget an attempt that an interruption (Ctrl-C), not a death, ended: back to ``before``."""
+    if attempts(marker, key) > before:
+        if before:
+            _write_atomic(marker, json.dumps({"key": key, "attempts": before}))
+        else:
+            marker.unlink(missing_ok=True)
+
+
 def ungraded_rows(student: str, release: list[ReleasedNotebook], message: str) -> list[Result]:
     """One ``ungraded`` row (0 of its points) per released exercise."""
     return [
@@ -701,9 +710,15 @@ def grade_all(
             if pending:
                 grader.warm_up()
             for name, files, key in pending:
+                before = attempts(marker(name), key)
                 start_attempt(marker(name), key)
                 t0 = time.monotonic()
-                record(name, grader.grade_student(name, files), key, time.monotonic() - t0)
+                try:
+                    rows = grader.grade_student(name, files)
+                except BaseException:  # interrupted: this attempt does not count against them
+                    undo_attempt(marker(name), key, before)
+                    raise
+                record(name, rows, key, time.monotonic() - t0)
         finally:
             grader.close()
     else:
@@ -723,7 +738,8 @@ def _grade_in_pools(config, seed, pending, jobs, marker, record, give_up, result
     while pending:
         suspects = [item for item in pending if attempts(marker(item[0]), item[2]) > 0]
         batch, workers = (suspects[:1], 1) if suspects else (pending, min(jobs, len(pending)))
-        started_before = sum(attempts(marker(name), key) for name, _, key in pending)
+        before = {name: attempts(marker(name), key) for name, _, key in pending}
+        started_before = sum(before.values())
         try:
             with ProcessPoolExecutor(
                 max_workers=workers,
@@ -740,6 +756,11 @@ def _grade_in_pools(config, seed, pending, jobs, marker, record, give_up, result
                     record(name, rows, futures[future], seconds)
         except BrokenProcessPool:
             print_("a grading worker died (a signal, or out of memory): grading the rest again")
+        except BaseException:  # interrupted (Ctrl-C): the attempts in flight do not count
+            for name, _, key in batch:
+                if name not in results:
+                    undo_attempt(marker(name), key, before[name])
+            raise
         left = [item for item in pending if item[0] not in results]
         started_after = sum(attempts(marker(name), key) for name, _, key in left)
         if len(left) == len(pending) and started_after <= started_before:
