@@ -81,7 +81,12 @@ def _is_slow(item: pytest.Item) -> bool:
     path = Path(str(item.fspath))
     name = getattr(item, "originalname", None) or item.name
     in_browser = "e2e" in path.parent.parts  # tests/e2e drive JupyterLab in Chromium
-    return in_browser or path.name in SLOW_FILES or name in SLOW_TESTS.get(path.name, {})
+    # The documented-commands test runs README's commands, `make check` among them: in the
+    # fast tier it would run itself again, in a fresh clone, without end.
+    documented = item.get_closest_marker("docs_commands") is not None
+    return (
+        in_browser or documented or path.name in SLOW_FILES or name in SLOW_TESTS.get(path.name, {})
+    )
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
