@@ -29,8 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MARKER = "interrupts"
 
 
-def run_once(extra: list[str]) -> dict[str, tuple[bool, float]]:
-    """One pytest run of the marked tests: test id -> (passed, seconds)."""
+def run_once(extra: list[str]) -> dict[str, tuple[bool, float, str]]:
+    """One pytest run of the marked tests: test id -> (passed, seconds, failure's first line)."""
     with tempfile.TemporaryDirectory() as scratch:
         report = Path(scratch) / "junit.xml"
         command = [sys.executable, "-m", "pytest", "-m", MARKER, "-q", "-p", "no:cacheprovider"]
@@ -44,8 +44,10 @@ def run_once(extra: list[str]) -> dict[str, tuple[bool, float]]:
             test = f"{case.get('classname')}::{case.get('name')}"
             if case.find("skipped") is not None:
                 continue
-            failed = case.find("failure") is not None or case.find("error") is not None
-            results[test] = (not failed, float(case.get("time", 0)))
+            failure = case.find("failure")
+            failure = failure if failure is not None else case.find("error")
+            why = "" if failure is None else (failure.get("message") or "").splitlines()[:1]
+            results[test] = (failure is None, float(case.get("time", 0)), "".join(why)[:300])
         return results
 
 
@@ -54,14 +56,15 @@ def burners(count: int) -> list[subprocess.Popen]:
     return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
 
 
-def summarise(runs: list[dict[str, tuple[bool, float]]]) -> dict[str, dict]:
+def summarise(runs: list[dict[str, tuple[bool, float, str]]]) -> dict[str, dict]:
     tests = sorted({test for run in runs for test in run})
     summary = {}
     for test in tests:
         seen = [run[test] for run in runs if test in run]
-        times = [seconds for _, seconds in seen]
+        times = [seconds for _, seconds, _ in seen]
         summary[test] = {
-            "passed": sum(ok for ok, _ in seen),
+            "passed": sum(ok for ok, _, _ in seen),
+            "failures": [why for ok, _, why in seen if not ok],
             "runs": len(runs),
             "median_s": round(statistics.median(times), 1) if times else None,
             "min_s": round(min(times), 1) if times else None,
