@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: course test setup browser lint exercises notebooks portability gallery stress clean
+.PHONY: course test setup browser lint exercises notebooks portability gallery stress docs docs-serve clean
 
 JUPYTER_CONFIG := tools/jupyter/lab_overrides.json tools/jupyter/minisac_server_config.json
 
@@ -51,6 +51,16 @@ lint: setup
 gallery: setup
 	MINISAC_GALLERY=1 MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/e2e -p no:cacheprovider
 
+# The course site (mkdocs.yml, docs/): every notebook and exercise sheet as shipped, rendered from
+# its stored outputs (nothing is executed), the guides and the API reference, into site/.
+# Offline and strict: a broken link or image, an unknown reference or a remote asset fails it.
+DOCS_PORT ?= 8000
+docs: setup
+	$(BIN)/mkdocs build --clean --strict
+
+docs-serve: setup
+	$(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:$(DOCS_PORT)
+
 exercises: setup
 	$(BIN)/python -m minisac.exercises build
 
@@ -71,4 +81,4 @@ stress: setup
 	$(BIN)/python tools/stress.py --repeats $(REPEATS) --burners 2 --out stress.json
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .hypothesis site

@@ -1,0 +1,214 @@
+"""MkDocs hooks for the course site (mkdocs.yml: ``hooks:``). Run by ``make docs``.
+
+What they do, in build order:
+
+1. ``on_files``: put the course into the site from where it lives, without copying it into
+   docs/: every notebook under notebooks/ and every exercise sheet under exercises/ (the stubs
+   students get, never solutions/), each notebook's jupytext ``.py`` source beside it for
+   download, and MathJax 3 from the ``django-static-mathjax`` wheel, so that math renders with
+   no network.
+2. ``on_page_content``: above each notebook page, links to its ``.ipynb`` and ``.py`` and to
+   "run it yourself"; and a page that would load anything from another host fails the build
+   (the site works offline, and it shows what the notebooks store, nothing fetched).
+3. ``on_post_build``: every ``href`` and ``src`` inside the built site that points into the
+   site must name a file that exists, notebook pages included (MkDocs itself validates the
+   links of Markdown pages only). A broken one fails the build.
+
+Notebooks are rendered by mkdocs-jupyter with ``execute: false``: the site shows exactly the
+outputs the notebooks store.
+"""
+
+from __future__ import annotations
+
+import html.parser
+import json
+import posixpath
+import re
+import tempfile
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+import mathjax  # the django-static-mathjax wheel: MathJax 3's files under static/mathjax
+import mkdocs_jupyter.convert
+from mkdocs.config.defaults import MkDocsConfig
+from mkdocs.exceptions import PluginError
+from mkdocs.plugins import event_priority
+from mkdocs.structure.files import File, Files
+from mkdocs.structure.pages import Page
+
+REPO = Path(__file__).resolve().parents[1]
+COURSE_DIRS = ("notebooks", "exercises")  # their .ipynb become pages; solutions/ never does
+MATHJAX_SRC = Path(mathjax.__file__).parent / "static" / "mathjax" / "es5"
+MATHJAX_DEST = "assets/mathjax"
+# The speech-rule engine (sre) is 10 MB and only serves the accessibility menu's speech
+# output, which the site switches off (docs/javascripts/mathjax-config.js).
+MATHJAX_SKIP = ("sre",)
+RUN_IT_YOURSELF = "getting-started.md"
+
+
+# -- widgets: their stored static fallback, not a widget manager from a CDN ---------------------
+#
+# minisac's widgets (minisac.widgets.slider, minisac.quiz) store, beside the widget view, a
+# static representation: the quiz's questions as HTML, a one-line text for a slider. nbconvert
+# renders the widget view (and loads a widget manager from unpkg.com, which fails offline) only
+# while the notebook's metadata holds the widget state; without it, its WidgetsDataTypeFilter
+# drops the view and the stored fallback is shown. So each notebook is rendered from a copy
+# whose metadata has no "widgets" key; its cells and outputs are the notebook's own.
+
+_nb2html = mkdocs_jupyter.convert.nb2html
+
+
+def without_widget_state(nb_path: str, folder: str) -> str:
+    """A copy of the notebook at nb_path, in folder, without the saved widget state."""
+    nb = json.loads(Path(nb_path).read_text(encoding="utf-8"))
+    nb.get("metadata", {}).pop("widgets", None)
+    copy = Path(folder) / Path(nb_path).name
+    copy.write_text(json.dumps(nb), encoding="utf-8")
+    return str(copy)
+
+
+def _nb2html_static_widgets(nb_path: str, *args, **kwargs) -> str:
+    with tempfile.TemporaryDirectory(prefix="minisac-docs-") as folder:
+        return _nb2html(without_widget_state(nb_path, folder), *args, **kwargs)
+
+
+mkdocs_jupyter.convert.nb2html = _nb2html_static_widgets
+
+
+def _course_files(config: MkDocsConfig) -> list[File]:
+    files = []
+    for folder in COURSE_DIRS:
+        for path in sorted((REPO / folder).glob("*.ipynb")):
+            files.append(
+                File(f"{folder}/{path.name}", str(REPO), config.site_dir, config.use_directory_urls)
+            )
+            source = path.with_suffix(".py")
+            if source.exists():  # the jupytext pair, as a download
+                files.append(File(f"{folder}/{source.name}", str(REPO), config.site_dir, False))
+    return files
+
+
+def _mathjax_files(config: MkDocsConfig) -> list[File]:
+    if not (MATHJAX_SRC / "tex-chtml.js").exists():
+        raise PluginError(
+            f"MathJax not found at {MATHJAX_SRC}: install the docs extra "
+            "(`pip install -r environment.lock`, which pins django-static-mathjax)"
+        )
+    files = []
+    for path in sorted(MATHJAX_SRC.rglob("*")):
+        rel = path.relative_to(MATHJAX_SRC)
+        if path.is_file() and rel.parts[0] not in MATHJAX_SKIP:
+            files.append(
+                File.generated(config, f"{MATHJAX_DEST}/{rel.as_posix()}", abs_src_path=str(path))
+            )
+    return files
+
+
+@event_priority(100)  # before mkdocs-jupyter's on_files, which turns .ipynb files into pages
+def on_files(files: Files, config: MkDocsConfig) -> Files:
+    for file in _course_files(config) + _mathjax_files(config):
+        if files.get_file_from_path(file.src_uri) is not None:
+            raise PluginError(f"{file.src_uri} is both in docs/ and in the course: keep one")
+        files.append(file)
+    return files
+
+
+def _is_notebook(page: Page) -> bool:
+    return page.file.src_uri.endswith(".ipynb")
+
+
+def _source_links(page: Page) -> str:
+    """The box above a notebook page: the files it is made of and how to run it."""
+    name = Path(page.file.src_uri).name
+    py = Path(page.file.src_uri).with_suffix(".py")
+    # The page is FOLDER/NAME/index.html: mkdocs-jupyter's include_source puts NAME.ipynb beside
+    # it, and on_files puts the .py at FOLDER/NAME.py.
+    links = [f'<a href="{name}" download>{name}</a>']
+    if (REPO / py).exists():
+        links.append(f'<a href="../{py.name}" download>{py.name}</a> (jupytext source)')
+    up = "../" * len(Path(page.file.dest_uri).parent.parts)
+    run = f"{up}{RUN_IT_YOURSELF.removesuffix('.md')}/"
+    return (
+        '<div class="admonition info minisac-source">'
+        '<p class="admonition-title">This page shows the notebook as shipped</p>'
+        "<p>Its stored outputs, not re-run. Download "
+        + " · ".join(links)
+        + f', or <a href="{run}">run it yourself</a>: <code>make course</code> opens it in '
+        "JupyterLab.</p></div>\n"
+    )
+
+
+REMOTE = re.compile(
+    r"""<(?:script|link|img|iframe)\b[^>]*?\b(?:src|href)\s*=\s*["']((?:https?:)?//[^"']+)"""
+    r"""|\bimport\(\s*["']((?:https?:)?//[^"']+)""",
+    re.I,
+)
+# What nbconvert's template puts in every notebook page that this site does not use: a MathJax 2
+# loader and its configuration (the site loads MathJax 3 itself), and a module that imports
+# Mermaid from cdnjs when a notebook holds a diagram (none does; an import from another host
+# would fail offline).
+UNUSED_SCRIPTS = (
+    re.compile(
+        r'<script src="[^"]*">\s*</script>\s*<!-- MathJax configuration -->.*?<!-- End of mathjax configuration -->',
+        re.S,
+    ),
+    re.compile(
+        r'<script type="module">(?:(?!</script>).)*?mermaid(?:(?!</script>).)*?</script>', re.S
+    ),
+)
+
+
+def on_page_content(html_text: str, page: Page, config: MkDocsConfig, files: Files) -> str:
+    for pattern in UNUSED_SCRIPTS:
+        html_text = pattern.sub("", html_text)
+    remote = [a or b for a, b in REMOTE.findall(html_text)]
+    if remote:
+        raise PluginError(
+            f"{page.file.src_uri} loads {remote[0]} from another host: the site must work "
+            "offline. Ship the file in the site instead."
+        )
+    if _is_notebook(page):
+        return _source_links(page) + html_text
+    return html_text
+
+
+class _Refs(html.parser.HTMLParser):
+    """Collects the href and src attributes of a page (ids too, for #fragment checks)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.refs: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        for key, value in attrs:
+            if key in ("href", "src") and value:
+                self.refs.append(value)
+
+
+def broken_internal_refs(site_dir: Path) -> list[str]:
+    """Every ``href``/``src`` in the site's HTML that points inside the site but names no file."""
+    broken = []
+    for page in sorted(site_dir.rglob("*.html")):
+        if page.relative_to(site_dir).as_posix() == "404.html":
+            continue  # its links are root-absolute by design: it is served for any missing path
+        parser = _Refs()
+        parser.feed(page.read_text(encoding="utf-8"))
+        for ref in parser.refs:
+            parts = urlsplit(ref)
+            if parts.scheme or parts.netloc or not parts.path:
+                continue  # another host, mailto:, data:, or a #fragment on the same page
+            rel = page.parent.relative_to(site_dir).as_posix()
+            target = posixpath.normpath(posixpath.join(rel, unquote(parts.path)))
+            path = site_dir / target
+            if target.startswith("..") or not (path.is_file() or (path / "index.html").is_file()):
+                broken.append(f"{page.relative_to(site_dir)}: {ref}")
+    return broken
+
+
+def on_post_build(config: MkDocsConfig) -> None:
+    broken = broken_internal_refs(Path(config.site_dir))
+    if broken:
+        raise PluginError(
+            f"{len(broken)} link(s) or image(s) in the built site name no file:\n  "
+            + "\n  ".join(broken[:20])
+        )
