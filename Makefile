@@ -56,10 +56,10 @@ gallery: setup
 # Offline and strict: a broken link or image, an unknown reference or a remote asset fails it.
 DOCS_PORT ?= 8000
 docs: setup
-	$(BIN)/mkdocs build --clean --strict
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --clean --strict
 
 docs-serve: setup
-	$(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:$(DOCS_PORT)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:$(DOCS_PORT)
 
 exercises: setup
 	$(BIN)/python -m minisac.exercises build

@@ -46,7 +46,9 @@ plugins:
         python:
           paths: ["."]
           options:
-            docstring_style: numpy
+            docstring_style: google   # minisac's docstrings use Args:/Returns: sections
+            docstring_options:
+              warn_missing_types: false  # the types are in the signatures' hints
             show_source: false
             show_root_heading: true
             members_order: source

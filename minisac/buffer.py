@@ -74,8 +74,10 @@ class ReplayBuffer:
 
     Args:
         capacity: number of transitions kept (oldest are overwritten).
-        obs_dim, act_dim: sizes of the flat observation and the action.
-        her: a :class:`GoalLayout` plus ``compute_reward`` enable 'future' relabelling.
+        obs_dim: size of the flat observation.
+        act_dim: size of the action.
+        goal_layout: a :class:`GoalLayout`; with ``compute_reward`` it enables 'future'
+            relabelling (HER).
         her_k: relabelled goals per real goal (probability of relabelling = k / (k + 1)).
         compute_reward: ``compute_reward(achieved_goal (B, g), desired_goal (B, g), info)`` -> (B,).
     """

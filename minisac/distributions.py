@@ -47,8 +47,11 @@ def gaussian_log_prob(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) ->
     log N(x; μ, σ) = Σ_j [ −½((x_j − μ_j)/σ_j)² − log σ_j − ½ log(2π) ]
 
     Args:
-        x, mean, std: tensors that broadcast together; last dimension = action dimension ``d``.
-            ``std`` must be positive (not checked here: this is the inner-loop function).
+        x: a tensor that broadcasts with ``mean`` and ``std``; last dimension = action
+            dimension ``d``.
+        mean: the Gaussian's mean, broadcasting with ``x``.
+        std: its standard deviation, broadcasting with ``x``; must be positive (not checked
+            here: this is the inner-loop function).
 
     Returns:
         Tensor of the broadcast batch shape (everything but the last dimension).
@@ -292,8 +295,9 @@ class ActionBounds:
     bounds (SB3 and CleanRL do the same by rescaling the action space to [−1, 1]).
 
     Args:
-        low, high: 1-D arrays or tensors of equal shape ``(d,)`` with finite entries and
-            ``low < high`` elementwise (unbounded boxes are refused: tanh cannot reach them).
+        low: a 1-D array or tensor of shape ``(d,)`` with finite entries, the lower bounds.
+        high: the upper bounds, of the same shape, ``low < high`` elementwise (unbounded
+            boxes are refused: tanh cannot reach them).
     """
 
     def __init__(self, low, high) -> None:

@@ -64,7 +64,9 @@ def relabel_future(
         achieved_goals: (E, T_max + 1, g); row e holds the achieved goals of s_0 … s_{L_e}
             (the rest is padding).
         lengths: (E,) number of transitions L_e of each episode.
-        u_relabel, u_future: (B,) uniforms in [0, 1) (see the module docstring).
+        u_relabel: (B,) uniforms in [0, 1) that decide which samples are relabelled (see the
+            module docstring).
+        u_future: (B,) uniforms in [0, 1) that pick the future step of each relabelled goal.
         k: relabelled goals per real goal.
         compute_reward: ``compute_reward(achieved (B, g), desired (B, g), info) -> (B,)``.
     """

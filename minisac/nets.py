@@ -78,9 +78,11 @@ class GaussianActor(nn.Module):
     (−5, 2) σ ∈ [0.0067, 7.39].
 
     Args:
-        obs_dim, act_dim: sizes of observation and action.
+        obs_dim: size of the observation.
+        act_dim: size of the action.
         hidden: trunk widths.
-        log_std_min, log_std_max: bounds on log σ, ``log_std_min < log_std_max``.
+        log_std_min: lower bound on log σ.
+        log_std_max: upper bound on log σ, ``log_std_min < log_std_max``.
         activation: activation class of the trunk.
     """
 

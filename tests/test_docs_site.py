@@ -129,7 +129,7 @@ def test_pages_workflow_builds_with_make_docs_and_uploads_the_site_folder():
 
 def test_make_docs_is_strict_and_depends_on_setup():
     makefile = (REPO / "Makefile").read_text()
-    assert re.search(r"^docs: setup\n\t\$\(BIN\)/mkdocs build [^\n]*--strict", makefile, re.M)
+    assert re.search(r"^docs: setup\n\t(?:\S+=\S+ )*\$\(BIN\)/mkdocs build [^\n]*--strict", makefile, re.M)
     assert re.search(r"^docs-serve: setup\n", makefile, re.M)
     config = yaml.safe_load((REPO / "mkdocs.yml").read_text())
     assert config["strict"] is True
