@@ -103,6 +103,7 @@ nav:
   - Instructor guide: instructor-guide.md
   - Contributing:
       - Contributor guide: contributing.md
+      - Claims ledger: claims.md
       - Tests and the clock: test-timing.md
       - Publishing the site: publishing.md
   - API reference: api.md

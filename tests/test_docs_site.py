@@ -129,7 +129,9 @@ def test_pages_workflow_builds_with_make_docs_and_uploads_the_site_folder():
 
 def test_make_docs_is_strict_and_depends_on_setup():
     makefile = (REPO / "Makefile").read_text()
-    assert re.search(r"^docs: setup\n\t(?:\S+=\S+ )*\$\(BIN\)/mkdocs build [^\n]*--strict", makefile, re.M)
+    assert re.search(
+        r"^docs: setup\n\t(?:\S+=\S+ )*\$\(BIN\)/mkdocs build [^\n]*--strict", makefile, re.M
+    )
     assert re.search(r"^docs-serve: setup\n", makefile, re.M)
     config = yaml.safe_load((REPO / "mkdocs.yml").read_text())
     assert config["strict"] is True
@@ -149,3 +151,22 @@ def test_every_notebook_and_sheet_is_in_the_site_navigation():
                 f"{folder}/{path.name} is not in mkdocs.yml's nav"
             )
     assert "solutions/" not in nav  # students get the stubs, never the solutions
+
+
+def test_claims_page_lists_every_ledger_entry_once():
+    import tomllib
+
+    hooks = _hooks()
+    ledger = tomllib.loads((REPO / "docs" / "claims.toml").read_text(encoding="utf-8"))
+    page = hooks.claims_page(ledger)
+    rows = [line for line in page.splitlines() if line.startswith("| `")]
+    assert len(rows) == len(ledger["claim"])
+    for claim in ledger["claim"]:
+        assert sum(f"| `{claim['id']}` |" in row for row in rows) == 1, claim["id"]
+    # a pipe inside a claim cannot split its table row
+    tricky = {
+        "claim": [
+            {"id": "x", "file": "f", "says": "a | b", "evidence": {"kind": "test", "test": "t"}}
+        ]
+    }
+    assert "a \\| b" in hooks.claims_page(tricky)

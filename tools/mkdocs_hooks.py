@@ -25,6 +25,7 @@ import json
 import posixpath
 import re
 import tempfile
+import tomllib
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
@@ -44,6 +45,8 @@ MATHJAX_DEST = "assets/mathjax"
 # output, which the site switches off (docs/javascripts/mathjax-config.js).
 MATHJAX_SKIP = ("sre",)
 RUN_IT_YOURSELF = "getting-started.md"
+CLAIMS = REPO / "docs" / "claims.toml"  # the claims ledger (CONTRIBUTING.md, Claims)
+CLAIMS_PAGE = "claims.md"
 
 
 # -- widgets: their stored static fallback, not a widget manager from a CDN ---------------------
@@ -104,8 +107,49 @@ def _mathjax_files(config: MkDocsConfig) -> list[File]:
     return files
 
 
+def _cell(text: str) -> str:
+    """Text for one cell of a Markdown table."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
+def _evidence(evidence: dict) -> str:
+    kind = evidence.get("kind")
+    if kind == "assert":
+        return f"assert in `{evidence['notebook']}`: `{evidence['code']}` ({evidence.get('tolerance', '')})"
+    if kind == "test":
+        return f"test `{evidence['test']}`"
+    if "paper" in evidence:
+        return f"{evidence['paper']}, {evidence.get('locator', '')}"
+    return (
+        f"{evidence.get('library', '')} {evidence.get('version', '')}, `{evidence.get('path', '')}`"
+    )
+
+
+def claims_page(ledger: dict) -> str:
+    """The claims ledger as a page: for each file, every claim it makes and its evidence."""
+    by_file: dict[str, list[dict]] = {}
+    for claim in ledger.get("claim", []):
+        by_file.setdefault(claim["file"], []).append(claim)
+    out = [
+        "# Claims ledger\n",
+        f"Every checkable claim of the course with its evidence: {sum(map(len, by_file.values()))} "
+        "entries of `docs/claims.toml`, shown here as that file holds them. The rules are the "
+        "contributor guide's (Claims); `tests/test_claims.py` checks each entry.\n",
+    ]
+    for file, claims in by_file.items():
+        out += [f"\n## `{file}`\n", "| claim | what it says | evidence |", "|---|---|---|"]
+        out += [
+            f"| `{c['id']}` | {_cell(c['says'])} | {_cell(_evidence(c['evidence']))} |"
+            for c in claims
+        ]
+    return "\n".join(out) + "\n"
+
+
 @event_priority(100)  # before mkdocs-jupyter's on_files, which turns .ipynb files into pages
 def on_files(files: Files, config: MkDocsConfig) -> Files:
+    if CLAIMS.exists():
+        ledger = tomllib.loads(CLAIMS.read_text(encoding="utf-8"))
+        files.append(File.generated(config, CLAIMS_PAGE, content=claims_page(ledger)))
     for file in _course_files(config) + _mathjax_files(config):
         if files.get_file_from_path(file.src_uri) is not None:
             raise PluginError(f"{file.src_uri} is both in docs/ and in the course: keep one")
@@ -128,10 +172,14 @@ def _source_links(page: Page) -> str:
         links.append(f'<a href="../{py.name}" download>{py.name}</a> (jupytext source)')
     up = "../" * len(Path(page.file.dest_uri).parent.parts)
     run = f"{up}{RUN_IT_YOURSELF.removesuffix('.md')}/"
+    if page.file.src_uri.startswith("exercises/"):
+        what = "the exercise sheet as students get it: stubs to fill in, no solutions, no outputs"
+    else:
+        what = "the notebook as shipped: its stored outputs, nothing re-run"
     return (
         '<div class="admonition info minisac-source">'
-        '<p class="admonition-title">This page shows the notebook as shipped</p>'
-        "<p>Its stored outputs, not re-run. Download "
+        f'<p class="admonition-title">This page shows {what}</p>'
+        "<p>Download "
         + " · ".join(links)
         + f', or <a href="{run}">run it yourself</a>: <code>make course</code> opens it in '
         "JupyterLab.</p></div>\n"
