@@ -33,6 +33,14 @@ validation:
 hooks:
   - tools/mkdocs_hooks.py
 
+# What `make docs-serve` rebuilds on (docs/ and mkdocs.yml always).
+watch:
+  - notebooks
+  - exercises
+  - CONTRIBUTING.md
+  - tools/mkdocs_hooks.py
+  - minisac
+
 plugins:
   - search
   - mkdocs-jupyter:
