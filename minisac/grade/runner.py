@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from minisac import faults
 from minisac.check import CheckFailed
 from minisac.check.curves import collect_curves
 from minisac.grade import hidden as hidden_mod
@@ -123,7 +124,8 @@ def fingerprint(config: GradeConfig, release: list[ReleasedNotebook]) -> str:
     digest.update(hidden_mod.hidden_tests_digest(config.hidden_tests).encode())
     limits = config.limits
     digest.update(
-        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.disk_mb}|{limits.budget}".encode()
+        f"{limits.timeout_s}|{limits.memory_mb}|{limits.file_mb}|{limits.disk_mb}|{limits.budget}"
+        f"|{limits.time_scale}".encode()
     )
     return digest.hexdigest()
 
@@ -496,10 +498,18 @@ class Grader:
         return result(status, message + note, points, curves[-1] if curves else None)
 
     def limits_for(self, ex: Exercise) -> remote.Limits:
-        """The run's limits, with the exercise's own timeout (cell metadata) if it has one."""
-        if ex.timeout is None:
-            return self.config.limits
-        return dataclasses.replace(self.config.limits, timeout_s=ex.timeout, cell_budget_s=None)
+        """The run's limits, with the exercise's own timeout (cell metadata) if it has one, and
+        every time limit multiplied by ``time_scale``."""
+        limits = self.config.limits
+        if ex.timeout is not None:
+            limits = dataclasses.replace(limits, timeout_s=ex.timeout, cell_budget_s=None)
+        scale = limits.time_scale
+        if scale == 1.0:
+            return limits
+        cell_budget = None if limits.cell_budget_s is None else limits.cell_budget_s * scale
+        return dataclasses.replace(
+            limits, timeout_s=limits.timeout_s * scale, cell_budget_s=cell_budget, time_scale=1.0
+        )
 
     def _run(self, session, spec, prepared, rnb, ex, seed) -> tuple[str, str]:
         ready = session.start(spec)
@@ -563,6 +573,7 @@ def _init_worker(config: GradeConfig, seed: int) -> None:
 def _work(student: str, files: list[str], marker: str, key: str) -> tuple[str, list[Result], float]:
     assert _WORKER is not None
     start_attempt(Path(marker), key)
+    faults.reached("grading", Path(marker).parent.parent, student)  # a test may hold it here
     start = time.monotonic()
     rows = _WORKER.grade_student(student, [Path(f) for f in files])
     return student, rows, time.monotonic() - start
@@ -684,6 +695,7 @@ def grade_all(
         marker(name).unlink(missing_ok=True)
         done += 1
         print_(f"[{done}/{total}] {name}: {_points(rows)} ({_summary(rows)}) in {seconds:.1f} s")
+        faults.reached("graded", out, done)  # a test may hold (and kill) the grader here
 
     def give_up(pending: list[tuple[str, list[Path], str]]) -> list[tuple[str, list[Path], str]]:
         """Record as ungraded the submissions during which the grader died MAX_ATTEMPTS times."""
@@ -705,6 +717,7 @@ def grade_all(
                 grader.warm_up()
             for name, files, key in pending:
                 start_attempt(marker(name), key)
+                faults.reached("grading", out, name)  # a test may hold the grader here
                 t0 = time.monotonic()
                 record(name, grader.grade_student(name, files), key, time.monotonic() - t0)
         finally:
