@@ -106,7 +106,7 @@ nav:
       - The package: package.md
       - Training from the command line: cli.md
       - Sweeps: sweeps.md
-      - Speed: performance.md
+      - Benchmarks: benchmarks.md
       - Shipped runs: status.md
   - Instructor guide: instructor-guide.md
   - Contributing:

@@ -157,6 +157,6 @@ def collect_page(path: Path, name: str | None = None) -> list[Block]:
 
 
 def collect(root: Path) -> list[Block]:
-    """Every bash block of README.md and docs/*.md under ``root``."""
-    pages = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    """Every bash block of README.md, CONTRIBUTING.md and docs/*.md under ``root``."""
+    pages = [root / "README.md", root / "CONTRIBUTING.md", *sorted((root / "docs").glob("*.md"))]
     return [b for page in pages for b in collect_page(page, str(page.relative_to(root)))]

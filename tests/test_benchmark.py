@@ -180,8 +180,8 @@ def test_report_prints_the_saved_tables(defaults, tmp_path, capsys):
     assert "load 1.5" in capsys.readouterr().out
 
 
-def test_speed_page_defaults_table_quotes_the_shipped_benchmark():
-    """Every cell of the speed page's (docs/performance.md) "At the defaults a user gets" table is the shipped JSON's number:
+def test_benchmarks_page_defaults_table_quotes_the_shipped_benchmark():
+    """Every cell of docs/benchmarks.md's "At the defaults a user gets" table is the shipped JSON's number:
     minisac / SB3 steps per second and their ratio, at the defaults and at one thread, under
     both profiles (bench/results_defaults_{default,avx2}.json)."""
     import json
@@ -189,8 +189,8 @@ def test_speed_page_defaults_table_quotes_the_shipped_benchmark():
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    page = (root / "docs" / "performance.md").read_text()
-    table = page[page.index("**At the defaults a user gets**") :]
+    page = (root / "docs" / "benchmarks.md").read_text()
+    table = page[page.index("## At the defaults a user gets") :]
     table = table[table.index("| Pendulum-v1") : table.index("\n\n", table.index("| Pendulum-v1"))]
     results = {
         p: json.loads((root / "bench" / f"results_defaults_{p}.json").read_text())["rows"]

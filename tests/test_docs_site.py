@@ -170,3 +170,48 @@ def test_claims_page_lists_every_ledger_entry_once():
         ]
     }
     assert "a \\| b" in hooks.claims_page(tricky)
+
+
+def test_links_out_of_docs_become_site_links():
+    """docs/ pages link to the course where it lives (read on a code host); the site maps them."""
+    from mkdocs.exceptions import PluginError
+
+    hooks = _hooks()
+    text = (
+        "[nb](../notebooks/02_maximum_entropy_rl.ipynb#top) [home](../README.md) "
+        "[ledger](claims.toml) [src](../minisac/faults.py) [page](cli.md) ![pic](gallery/02-quiz.png)"
+    )
+    assert hooks.map_links_out(text, "course.md") == (
+        "[nb](notebooks/02_maximum_entropy_rl.ipynb#top) [home](index.md) "
+        "[ledger](claims.md) src [page](cli.md) ![pic](gallery/02-quiz.png)"
+    )
+    with pytest.raises(PluginError, match="does not exist"):
+        hooks.map_links_out("[gone](../notebooks/99_none.ipynb)", "course.md")
+
+
+# The sections README held before it was cut to a page (issue 30): each is now a heading of a
+# docs/ page or of CONTRIBUTING.md, with its text (copied verbatim, headings one level up).
+MOVED_SECTIONS = [
+    "Two commands", "What it looks like", "The stages", "Conventions you will meet everywhere",
+    "The package", "Training from the command line", "Sweeps",
+    "Instructor guide: from release to grades", "1. Write the exercises and release the stubs",
+    "2. Collect the submissions", "3. Grade", "4. Outputs", "5. Hidden tests",
+    "6. What the sandbox guarantees, and where it stops",
+    "The trust model: what crosses the wire, and who computes each verdict",
+    "7. For authors of checks", "Contributing", "Running the checks", "Editing a notebook",
+    "The stored-output rule", "Reproducibility: which claim holds where", "Shipping a run",
+    "The exercise convention", "The lock file", "Status",
+]  # fmt: skip
+
+
+def test_every_section_that_left_the_readme_is_a_heading_on_the_site():
+    pages = [REPO / "CONTRIBUTING.md", *sorted((REPO / "docs").glob("*.md"))]
+    headings = {
+        h.strip()
+        for page in pages
+        for h in re.findall(
+            r"^#+ (.+)$", re.sub(r"```.*?```", "", page.read_text(), flags=re.S), re.M
+        )
+    }
+    missing = [s for s in MOVED_SECTIONS if s not in headings]
+    assert not missing, f"sections of the old README found on no page: {missing}"

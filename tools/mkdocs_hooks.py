@@ -157,6 +157,49 @@ def on_files(files: Files, config: MkDocsConfig) -> Files:
     return files
 
 
+# -- links out of docs/ -------------------------------------------------------------------
+#
+# The Markdown pages in docs/ are read on a code host too, so they link to the course where it
+# lives in the repository: ``../notebooks/02_maximum_entropy_rl.ipynb``, ``../README.md``. On
+# the site those files are pages of their own (or not there at all): each such link is mapped
+# to the site's page, a link to any other file of the repository becomes its text (the site
+# does not carry the package's sources), and a link to a file that does not exist fails.
+
+LINK = re.compile(r"(?<!!)\[([^\]]+)\]\(((?![a-z]+:|#)[^)\s#]+)(#[^)\s]*)?\)")
+# Files of the repository that are a page of their own on the site.
+SITE_PAGES = {
+    "README.md": "index.md",
+    "CONTRIBUTING.md": "contributing.md",
+    "docs/claims.toml": CLAIMS_PAGE,
+}
+
+
+def map_links_out(markdown: str, page_uri: str) -> str:
+    """The page's links that leave docs/, as links to the site's pages (see above)."""
+    page_dir = posixpath.dirname(page_uri)
+
+    def site_link(match: re.Match) -> str:
+        text, target, anchor = match.group(1), match.group(2), match.group(3) or ""
+        in_repo = posixpath.normpath(posixpath.join("docs", page_dir, target))
+        if in_repo in SITE_PAGES:
+            site_uri = SITE_PAGES[in_repo]
+        elif not target.startswith("../"):
+            return match.group(0)  # inside docs/: MkDocs resolves and validates it
+        elif in_repo.startswith("..") or not (REPO / in_repo).exists():
+            raise PluginError(f"docs/{page_uri} links to {target}, which does not exist")
+        elif in_repo.split("/")[0] in COURSE_DIRS and in_repo.endswith(".ipynb"):
+            site_uri = in_repo
+        else:
+            return text
+        return f"[{text}]({posixpath.relpath(site_uri, page_dir or '.')}{anchor})"
+
+    return LINK.sub(site_link, markdown)
+
+
+def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Files) -> str:
+    return map_links_out(markdown, page.file.src_uri)
+
+
 def _is_notebook(page: Page) -> bool:
     return page.file.src_uri.endswith(".ipynb")
 
