@@ -47,7 +47,7 @@ lint: setup
 	$(BIN)/ruff check minisac tests bench tools notebooks solutions
 	$(BIN)/ruff format --check minisac tests bench tools notebooks solutions
 
-# Retake the README gallery (docs/gallery/*.png) with the browser tests.
+# Retake the gallery (docs/gallery/*.png, on docs/gallery.md and the README) with the browser tests.
 gallery: setup
 	MINISAC_GALLERY=1 MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/e2e -p no:cacheprovider
 

@@ -463,7 +463,7 @@ def breakdown_table(summary: list[dict], clock: str = "wall") -> str:
 
 
 def readme_table(record: dict) -> str:
-    """One row per environment: each setting's steps/s of both and the ratio (README's form)."""
+    """One row per environment: each setting's steps/s of both and the ratio (docs/benchmarks.md's form)."""
     defaults = record["default_threads"]
     names = list(dict.fromkeys(r["setting"] for r in record["rows"]))
     head = ["env"]

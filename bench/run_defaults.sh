@@ -1,8 +1,8 @@
 #!/bin/sh
-# README's two Speed tables: bench/defaults.py under the default numeric profile, then under the
+# The two tables of docs/benchmarks.md (At the defaults a user gets): bench/defaults.py under the default numeric profile, then under the
 # AVX2 one of tools/portability.py, each with the HumanoidStandup-v5 breakdown of both libraries.
 # Run it on an otherwise idle machine (the defaults use two threads, and two threads on busy
-# cores measure the other jobs: see README). SB3 must be importable (bench/requirements.txt),
+# cores measure the other jobs: see docs/benchmarks.md). SB3 must be importable (bench/requirements.txt),
 # e.g. PYTHONPATH=/tmp/sb3pkgs. Extra arguments go to both runs, e.g. --repeats 1.
 set -e
 cd "$(dirname "$0")/.."

@@ -6,7 +6,7 @@ bit-identical only on the same CPU, software and thread count, so :func:`machine
 all of them in the run's ``config.json``; a reader can then tell whether a difference is a bug
 or the machine.
 
-Threads: one training process gains from a second torch thread on a free machine (README,
+Threads: one training process gains from a second torch thread on a free machine (docs/benchmarks.md,
 "Threads at the defaults"); more than two was not measured. :func:`default_threads` is the CPUs
 this process may use, capped at :data:`THREADS_CAP`, unless ``OMP_NUM_THREADS`` says otherwise.
 The command line's ``--threads`` overrides it; sweeps and the notebooks stay single-threaded

@@ -8,7 +8,7 @@ screenshots: ``e2e-screenshots/`` when a test fails, ``docs/gallery/`` when MINI
 Environment:
     MINISAC_CHROMIUM       path of the browser (default /usr/bin/chromium).
     MINISAC_E2E_TIMEOUT    seconds one notebook may take to run all its cells (default 600).
-    MINISAC_GALLERY=1      also write the README gallery screenshots to docs/gallery/.
+    MINISAC_GALLERY=1      also write the gallery screenshots to docs/gallery/.
     CI=true                a missing browser fails the suite instead of skipping it.
 """
 

@@ -32,7 +32,7 @@ ALPHA_LABEL = re.compile(r"alpha|α", re.I)
 NOT_IMPLEMENTED = "not implemented yet"
 # Notebooks whose α slider the issue asks for: their slider tests fail, not skip, without one.
 SLIDER_REQUIRED = ("01_", "02_")
-# The README gallery: which notebook gives which picture.
+# The gallery (docs/gallery.md): which notebook gives which picture.
 GALLERY_NOTEBOOK = "notebooks/02_maximum_entropy_rl.ipynb"
 GALLERY_SETUP = "notebooks/00_setup_check.ipynb"
 GALLERY_EXERCISE = "exercises/00_soft_backups.ipynb"
