@@ -180,8 +180,9 @@ def test_report_prints_the_saved_tables(defaults, tmp_path, capsys):
     assert "load 1.5" in capsys.readouterr().out
 
 
-def test_benchmarks_page_defaults_table_quotes_the_shipped_benchmark():
-    """Every cell of docs/benchmarks.md's "At the defaults a user gets" table is the shipped JSON's number:
+def test_the_defaults_table_quotes_the_shipped_benchmark():
+    """Every cell of docs/benchmarks.md's "At the defaults a user gets" table is the shipped
+    JSON's number:
     minisac / SB3 steps per second and their ratio, at the defaults and at one thread, under
     both profiles (bench/results_defaults_{default,avx2}.json)."""
     import json
