@@ -8,7 +8,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: course test check setup browser lint exercises notebooks portability gallery stress clean
+.PHONY: course test check setup browser lint exercises notebooks portability gallery stress docs docs-serve clean
 
 JUPYTER_CONFIG := tools/jupyter/lab_overrides.json tools/jupyter/minisac_server_config.json
 
@@ -55,9 +55,19 @@ lint: setup
 	$(BIN)/ruff check minisac tests bench tools notebooks solutions
 	$(BIN)/ruff format --check minisac tests bench tools notebooks solutions
 
-# Retake the README gallery (docs/gallery/*.png) with the browser tests.
+# Retake the gallery (docs/gallery/*.png, on docs/gallery.md and the README) with the browser tests.
 gallery: setup
 	MINISAC_GALLERY=1 MUJOCO_GL=egl OMP_NUM_THREADS=1 $(BIN)/python -m pytest tests/e2e -p no:cacheprovider
+
+# The course site (mkdocs.yml, docs/): every notebook and exercise sheet as shipped, rendered from
+# its stored outputs (nothing is executed), the guides and the API reference, into site/.
+# Offline and strict: a broken link or image, an unknown reference or a remote asset fails it.
+DOCS_PORT ?= 8000
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --clean --strict
+
+docs-serve: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:$(DOCS_PORT)
 
 exercises: setup
 	$(BIN)/python -m minisac.exercises build
@@ -79,4 +89,4 @@ stress: setup
 	$(BIN)/python tools/stress.py --repeats $(REPEATS) --burners 2 --out stress.json
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .hypothesis site
