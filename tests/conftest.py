@@ -52,6 +52,7 @@ SLOW_TESTS = {
         "test_a_cached_regrade_records_the_seed_its_results_were_graded_with": "2.9 s",
         "test_report_remembers_its_overrides_for_show": "1.9 s",
     },
+    "test_stress_tool.py": {"test_one_repeat_counts_each_test_idle_and_loaded": "7.6 s"},
     "test_sweep.py": {
         # these five share the module fixture `finished_sweep` (a sweep run, 15 s)
         "test_local_sweep_writes_sweep_csv_with_one_row_per_run_and_eval": "15 s fixture",

@@ -40,7 +40,7 @@ from e2e_config import (
     RUN_SECONDS,
     SERVER_START_TIMEOUT,
     VIEWPORT,
-    running_in_ci,
+    require_browser,
     save_failure_artifacts,
 )
 
@@ -49,26 +49,6 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers", "e2e: end-to-end tests that drive JupyterLab in Chromium (tests/e2e)"
     )
-
-
-def _require_browser() -> None:
-    """Skip (on a workstation) or fail (in CI) when Chromium or Playwright is missing."""
-    problem = None
-    if not CHROMIUM.exists():
-        problem = (
-            f"browser tests skipped: Chromium not found at {CHROMIUM}; enable them with "
-            "`sudo make browser` (Debian's chromium) or MINISAC_CHROMIUM=/path/to/chromium"
-        )
-    else:
-        try:
-            import playwright.sync_api  # noqa: F401
-        except ImportError:
-            problem = "playwright is not installed: `pip install -r environment.lock`"
-    if problem is None:
-        return
-    if running_in_ci():
-        pytest.fail(f"e2e tests cannot run in CI: {problem}", pytrace=False)
-    pytest.skip(problem)
 
 
 # -- the course copy ------------------------------------------------------------------------
@@ -239,7 +219,7 @@ class Lab:
 @pytest.fixture(scope="session")
 def lab(course_copy: Path, tmp_path_factory: pytest.TempPathFactory):
     """``jupyter lab`` on 127.0.0.1 with a random port and token, serving the course copy."""
-    _require_browser()
+    require_browser("browser tests")
     state = tmp_path_factory.mktemp("jupyter")
     _lab_settings(state / "settings")
     port, token = free_port(), secrets.token_hex(24)

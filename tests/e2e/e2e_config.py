@@ -62,3 +62,26 @@ def save_failure_artifacts(notebook_page, name: str) -> None:
         Path(f"{stem}.log").write_text(notebook_page.diagnostics(), encoding="utf-8")
     except Exception as err:
         print(f"e2e: could not write the browser log for {name}: {err}")
+
+
+def require_browser(what: str) -> None:
+    """Skip (on a workstation) or fail (in CI) when Chromium or Playwright is missing; ``what``
+    names the tests, as the message says them ("browser tests", "the site test")."""
+    import pytest
+
+    problem = None
+    if not CHROMIUM.exists():
+        problem = (
+            f"{what} skipped: Chromium not found at {CHROMIUM}; enable it with "
+            "`sudo make browser` (Debian's chromium) or MINISAC_CHROMIUM=/path/to/chromium"
+        )
+    else:
+        try:
+            import playwright.sync_api  # noqa: F401
+        except ImportError:
+            problem = "playwright is not installed: `pip install -r environment.lock`"
+    if problem is None:
+        return
+    if running_in_ci():
+        pytest.fail(f"{what} cannot run in CI: {problem}", pytrace=False)
+    pytest.skip(problem)

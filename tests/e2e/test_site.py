@@ -29,7 +29,14 @@ from pathlib import Path
 from urllib.parse import urljoin, urlsplit
 
 import pytest
-from e2e_config import CHROMIUM, CHROMIUM_ARGS, REPO, SCREENSHOTS, VIEWPORT, running_in_ci
+from e2e_config import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    REPO,
+    SCREENSHOTS,
+    VIEWPORT,
+    require_browser,
+)
 
 BUILD_LIMIT_S = 180  # the issue's bound for `make docs` on 2 cores
 NOTEBOOKS = sorted(p.stem for p in (REPO / "notebooks").glob("*.ipynb"))
@@ -39,29 +46,10 @@ FIGURE_PAGE = "notebooks/02_maximum_entropy_rl/"
 SEARCH_TERM, SEARCH_PAGE = "reparameterised", "notebooks/01_gaussian_policies/"
 
 
-def _require_browser() -> None:
-    problem = None
-    if not CHROMIUM.exists():
-        problem = (
-            f"site browser test skipped: Chromium not found at {CHROMIUM}; enable it with "
-            "`sudo make browser` (Debian's chromium) or MINISAC_CHROMIUM=/path/to/chromium"
-        )
-    else:
-        try:
-            import playwright.sync_api  # noqa: F401
-        except ImportError:
-            problem = "playwright is not installed: `pip install -r environment.lock`"
-    if problem is None:
-        return
-    if running_in_ci():
-        pytest.fail(f"the site test cannot run in CI: {problem}", pytrace=False)
-    pytest.skip(problem)
-
-
 @pytest.fixture(scope="module")
 def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The site, built as `make docs` builds it, into a temporary folder."""
-    _require_browser()
+    require_browser("the site test")
     out = tmp_path_factory.mktemp("site")
     start = time.monotonic()
     build = subprocess.run(
