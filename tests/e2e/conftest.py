@@ -282,25 +282,33 @@ def lab(course_copy: Path, tmp_path_factory: pytest.TempPathFactory):
 
 
 @pytest.fixture(scope="session")
-def browser_context(lab: Lab, tmp_path_factory: pytest.TempPathFactory):
-    """One headless Chromium with a fresh profile, shared by all tests (one page per notebook)."""
+def playwright_driver():
+    """One Playwright for the whole session: its sync API refuses to start a second one while
+    the first runs (JupyterLab's Chromium lives for the session), so every browser test's
+    Chromium is launched from this one. Its users call ``require_browser`` first."""
     from playwright.sync_api import sync_playwright
 
+    with sync_playwright() as driver:
+        yield driver
+
+
+@pytest.fixture(scope="session")
+def browser_context(lab: Lab, playwright_driver, tmp_path_factory: pytest.TempPathFactory):
+    """One headless Chromium with a fresh profile, shared by all tests (one page per notebook)."""
     profile = tmp_path_factory.mktemp("chromium-profile")
-    with sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            str(profile),
-            executable_path=str(CHROMIUM),
-            args=CHROMIUM_ARGS,
-            headless=True,
-            viewport=VIEWPORT,
-            device_scale_factor=1,
-        )
-        context.set_default_timeout(60_000)
-        try:
-            yield context
-        finally:
-            context.close()
+    context = playwright_driver.chromium.launch_persistent_context(
+        str(profile),
+        executable_path=str(CHROMIUM),
+        args=CHROMIUM_ARGS,
+        headless=True,
+        viewport=VIEWPORT,
+        device_scale_factor=1,
+    )
+    context.set_default_timeout(60_000)
+    try:
+        yield context
+    finally:
+        context.close()
 
 
 @pytest.hookimpl(hookwrapper=True)

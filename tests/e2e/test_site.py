@@ -122,24 +122,22 @@ class Browser:
 
 
 @pytest.fixture(scope="module")
-def browser(base_url: str, tmp_path_factory: pytest.TempPathFactory):
-    from playwright.sync_api import sync_playwright
-
+def browser(base_url: str, playwright_driver, tmp_path_factory: pytest.TempPathFactory):
+    """A Chromium of its own, from the session's one Playwright (tests/e2e/conftest.py)."""
     profile = tmp_path_factory.mktemp("chromium-site-profile")
-    with sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            str(profile),
-            executable_path=str(CHROMIUM),
-            args=CHROMIUM_ARGS,
-            headless=True,
-            viewport=VIEWPORT,
-            device_scale_factor=1,
-        )
-        context.set_default_timeout(60_000)
-        try:
-            yield Browser(context, base_url)
-        finally:
-            context.close()
+    context = playwright_driver.chromium.launch_persistent_context(
+        str(profile),
+        executable_path=str(CHROMIUM),
+        args=CHROMIUM_ARGS,
+        headless=True,
+        viewport=VIEWPORT,
+        device_scale_factor=1,
+    )
+    context.set_default_timeout(60_000)
+    try:
+        yield Browser(context, base_url)
+    finally:
+        context.close()
 
 
 def _typeset(page) -> None:
