@@ -173,8 +173,10 @@ class TanhNormal:
     def mode(self) -> torch.Tensor:
         """Deterministic action ``tanh(loc)``, used for evaluation episodes.
 
-        (It is the tanh of the Gaussian's mode. The squashed density's own maximiser is pulled
-        slightly towards 0 by the Jacobian; SAC evaluates with ``tanh(loc)`` by convention.)
+        (It is the tanh of the Gaussian's mode, not the squashed density's mode: the Jacobian
+        factor 1/(1 − a²) pushes that one away from 0, towards the nearer bound, and for
+        loc = 0 and σ² > ½ the density has its peaks near ±1 and a dip at 0. SAC evaluates with
+        ``tanh(loc)`` by convention.)
         """
         return torch.tanh(self._loc)
 
@@ -231,7 +233,8 @@ class TanhNormal:
         replaces such an action by the nearest representable interior one, ``|u| ≤ atanh(1−eps)``
         (≈ 7.25 for eps = 1e-6, ≈ 14.2 for eps = 1e-12); the density is then exact for that
         nearby action, not for the boundary itself (which has density 0 or ∞).
-        Default eps: 1e-6 for float32 and lower precision, 1e-12 for float64.
+        Default eps: 1e-6 for float32, 1e-12 for float64. (Not for float16 or bfloat16:
+        1 − 1e-6 rounds to 1 there, so they would need eps ≥ 1e-3 and 1e-2.)
 
         Prefer :meth:`rsample_with_log_prob` for freshly sampled actions: it is exact.
 

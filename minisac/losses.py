@@ -87,7 +87,9 @@ def soft_bellman_target(
     !!! ``terminated`` MUST be the TRUE termination flag (the episode ended in a terminal state,
     e.g. the robot fell), NOT ``terminated or truncated``. A transition cut off by a TIME LIMIT
     (``truncated=True``, ``terminated=False``) still BOOTSTRAPS from V(s'): the state s' has a
-    future, we merely stopped watching. Treating truncation as termination biases Q downwards. !!!
+    future, we merely stopped watching. Treating truncation as termination replaces V(s') by 0:
+    it biases Q towards the immediate reward, downwards where soft values are positive (PointMaze,
+    HumanoidStandup) and upwards where they are negative (Pendulum). !!!
 
     Args:
         reward: (B,).
@@ -219,9 +221,12 @@ def temperature_loss(
     Why optimise log α: α = exp(log α) stays positive under unconstrained steps, and a step in
     log α changes α by a relative factor, which suits a quantity spanning orders of magnitude.
     The α-form ``−α · mean[log π + H_target]`` (CleanRL's ``sac_continuous_action.py`` at
-    fe8d8a0 optimises log α but puts α = exp(log α) here) has a gradient of the same sign, but
-    the step is multiplied by α: α then shrinks ever
-    more slowly near 0. If α itself is the optimised parameter (not via exp), a step can even
+    fe8d8a0 optimises log α but puts α = exp(log α) here) has a gradient of the same sign, α
+    times as large. Under plain gradient descent its steps would shrink with α, so α would near
+    0 ever more slowly. Adam (used here and by CleanRL) divides by a running size of the
+    gradient, which cancels a slowly varying factor α: over 1000 Adam steps at lr 3e-4 the two
+    forms move log α by the same amount within 7 %, at α = 1 and at α = 1e-4
+    (tests/test_losses.py). If α itself is the optimised parameter (not via exp), a step can even
     make it negative unless it is projected back.
 
     Args:

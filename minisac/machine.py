@@ -11,7 +11,8 @@ Threads: one training process gains from a second torch thread on a free machine
 this process may use, capped at :data:`THREADS_CAP`, unless ``OMP_NUM_THREADS`` says otherwise.
 The command line's ``--threads`` overrides it; sweeps and the notebooks stay single-threaded
 (``TrainConfig.torch_threads`` defaults to 1). On CPUs shared with other busy jobs two threads
-are much slower than one (OpenMP's waiting thread spins): pass ``--threads 1`` there, as
+can be slower than one (OpenMP's waiting thread spins; seen once and not recorded, so no figure:
+docs/benchmarks.md): pass ``--threads 1`` there, as
 ``make test`` does with ``OMP_NUM_THREADS=1``.
 """
 

@@ -76,8 +76,9 @@ class GaussianActor(nn.Module):
     which has zero gradient outside the range). Why bound at all: it is a numerical guard, not
     part of SAC's objective. The loss does not reward a tiny σ, it penalises one (its term
     ``α log π ≈ −α log σ`` grows as σ shrinks), but an unconstrained head can still produce
-    extreme values: a σ far below the size of μ makes ``μ + σ ε`` round to μ in float32, so no
-    gradient from the critic reaches log σ through the sample; ``exp`` of a log σ above about
+    extreme values: a tiny σ makes the critic's gradient to log σ, σ · ε · ∂Q/∂u, vanish with
+    it (and in float32 ``μ + σ ε`` rounds to μ once σ/|μ| is below about 6e-8, so the sample
+    stops varying); ``exp`` of a log σ above about
     88.7 overflows float32; and a huge σ puts almost all mass where tanh saturates, so actions
     become ±1 and the gradient through tanh vanishes. With the defaults (−5, 2)
     σ ∈ [0.0067, 7.39].

@@ -1,4 +1,7 @@
-"""The Monte-Carlo soft return of a rollout: an unbiased sample of Q^π(s_t, a_t) for every step.
+"""The Monte-Carlo soft return of a rollout: a sample of Q^π(s_t, a_t) for every step.
+
+It is unbiased when the rollout ends in a true termination, or when the bootstrap V̂(s_T) of a
+truncated one is itself unbiased; otherwise it carries the bootstrap's error, discounted.
 
 Convention (the same as :mod:`minisac.tabular` and :mod:`minisac.losses`, Haarnoja et al. 2018):
 the soft Q-value leaves out the entropy of the CURRENT step,

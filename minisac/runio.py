@@ -138,9 +138,13 @@ def strip_optimizer_states(path: str | Path) -> bool:
     """Drop the agent's optimiser states (its ``*_optimizer`` entries) from one file, in place.
 
     The networks, log α and everything else are copied unchanged (bit for bit), so acting,
-    evaluating and querying the critic give the same numbers, and the file shrinks to about a
-    third. A stripped ``checkpoint.pt`` still resumes: ``train --resume`` warns that Adam
-    restarts from zero. Returns False (and leaves the file alone) when there was nothing to drop.
+    evaluating and querying the critic give the same numbers, and the file shrinks to a little
+    under half: it keeps the actor, the twin critic and its target (a + 2c numbers, for a
+    actor and c critic parameters) of the 3a + 4c a full one holds with Adam's two moments of
+    the actor and the critic (0.45 for the
+    Pendulum networks and for HumanoidStandup's; tests/test_train.py). A stripped
+    ``checkpoint.pt`` still resumes: ``train --resume`` warns that Adam restarts from zero.
+    Returns False (and leaves the file alone) when there was nothing to drop.
     """
     path = Path(path)
     state = torch.load(path, weights_only=False)

@@ -154,9 +154,9 @@ def batch_statistics(batch: Batch) -> dict:
 
 
 def _make_adam(params, lr: float) -> torch.optim.Adam:
-    """Adam whose step is one fused kernel over all parameters (about 10% faster per SAC
-    update than the multi-tensor ``foreach`` version on this course's CPUs); falls back to
-    ``foreach`` where the fused kernel is unavailable."""
+    """Adam whose step is one fused kernel over all parameters (fewer kernel calls per update
+    than the multi-tensor ``foreach`` version; its gain alone was not measured, see
+    docs/benchmarks.md); falls back to ``foreach`` where the fused kernel is unavailable."""
     params = list(params)
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)

@@ -201,8 +201,10 @@ check.check_actor_loss(actor_loss)
 def temperature_loss(log_alpha, probs, log_probs, target_entropy):
     """−log α · mean_B[Σ_a π log π + H̄], a scalar; the gradient flows only into log_alpha.
 
-    The α-form −α · mean_B[Σ_a π log π + H̄] (CleanRL's) is accepted too: the same
-    minimum, a gradient α times the log-α form's. float64, compared at 1e-8 (absolute and
+    The α-form −α · mean_B[Σ_a π log π + H̄] is accepted too (CleanRL's continuous SAC
+    uses it; its sac_atari.py also averages over the actions, which divides it by their
+    number): the same zero of the gradient, where the mean entropy equals H̄, and a
+    gradient α times the log-α form's. float64, compared at 1e-8 (absolute and
     relative). The inputs are not modified.
     """
     ### BEGIN SOLUTION

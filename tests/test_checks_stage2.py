@@ -315,6 +315,11 @@ def temperature_sum_over_batch(log_alpha, p, lp, h):
     return -(log_alpha * _bracket(p, lp, h)).sum()
 
 
+def temperature_cleanrl_atari(log_alpha, p, lp, h):
+    """cleanrl/sac_atari.py at fe8d8a0: (π · (−α · (log π + H̄))).mean() over states AND actions."""
+    return (p.detach() * (-log_alpha.exp() * (lp + h).detach())).mean()
+
+
 @pytest.mark.parametrize(
     ("wrong", "named"),
     [
@@ -322,6 +327,7 @@ def temperature_sum_over_batch(log_alpha, p, lp, h):
         (temperature_not_detached, "not detached"),
         (temperature_entropy_for_log_prob, "you used the entropy where"),
         (temperature_sum_over_batch, "summed over the batch"),
+        (temperature_cleanrl_atari, "averaged over the actions too, in the α-form"),
     ],
     ids=lambda x: getattr(x, "__name__", ""),
 )

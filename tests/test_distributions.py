@@ -414,3 +414,22 @@ def test_tanh_normal_rejects_bad_method_arguments():
         dist.log_prob(torch.zeros(4, 3), eps=0.0)
     with pytest.raises(ValueError):
         dist.entropy_estimate(0)
+
+
+@pytest.mark.parametrize(("loc", "scale"), [(0.5, 0.3), (1.0, 0.5), (-1.0, 0.5)])
+def test_the_squashed_density_peaks_beyond_the_mode_action(loc, scale):
+    """TanhNormal.mode's docstring: tanh(loc) is not the squashed density's maximiser; the
+    Jacobian 1/(1 − a²) pushes that one away from 0, towards the nearer bound."""
+    dist = TanhNormal(torch.tensor([loc], dtype=torch.float64), torch.tensor([scale]).double())
+    actions = torch.linspace(-0.9999, 0.9999, 200_001, dtype=torch.float64).unsqueeze(-1)
+    peak = actions[dist.log_prob(actions).argmax()].item()
+    mode = dist.mode.item()
+    assert abs(peak) > abs(mode) + 0.05 and math.copysign(1, peak) == math.copysign(1, loc)
+
+
+def test_a_wide_squashed_density_around_zero_dips_at_zero():
+    """TanhNormal.mode's docstring: for loc = 0 and σ² > ½ the peaks sit near ±1, a dip at 0."""
+    dist = TanhNormal(torch.zeros(1, dtype=torch.float64), torch.full((1,), 0.9).double())
+    actions = torch.tensor([[-0.9], [0.0], [0.9]], dtype=torch.float64)
+    left, middle, right = dist.log_prob(actions).tolist()
+    assert middle < left and middle < right

@@ -413,3 +413,28 @@ def test_bad_shapes_and_arguments_raise_value_error():
         temperature_loss(torch.zeros(2), torch.zeros(4), -1.0)
     with pytest.raises(ValueError):
         temperature_loss(torch.zeros(()), torch.zeros(4, 3), -1.0)
+
+
+def _adam_log_alpha_move(form: str, alpha: float, bracket: float, steps: int = 1000) -> float:
+    """How far Adam (lr 3e-4) moves log α in ``steps`` steps of one temperature-loss form."""
+    log_alpha = torch.tensor(math.log(alpha), requires_grad=True)
+    optimizer = torch.optim.Adam([log_alpha], lr=3e-4)
+    for _ in range(steps):
+        factor = log_alpha if form == "log-alpha" else log_alpha.exp()
+        loss = -factor * bracket  # the bracket mean[log π] + H̄, held constant
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return log_alpha.item() - math.log(alpha)
+
+
+@pytest.mark.parametrize("bracket", [0.5, -0.5])
+def test_adam_moves_log_alpha_alike_in_both_temperature_forms_whatever_alpha(bracket):
+    """temperature_loss's docstring: the α-form's gradient is α times the log-α form's, yet
+    over 1000 Adam steps at lr 3e-4 both move log α by the same amount within 7 %, at α = 1
+    and at α = 1e-4 (plain gradient descent would move the α-form 1e-4 times as far)."""
+    for alpha in (1.0, 1e-4):
+        log_form = _adam_log_alpha_move("log-alpha", alpha, bracket)
+        alpha_form = _adam_log_alpha_move("alpha", alpha, bracket)
+        assert log_form == pytest.approx(0.3 * math.copysign(1, bracket), rel=0.01)
+        assert alpha_form / log_form == pytest.approx(1.0, abs=0.07), (alpha, alpha_form)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+import minisac.runio
 import minisac.sac
 from minisac.sac import SACConfig
 from minisac.train import (
@@ -285,3 +286,35 @@ def test_a_stripped_checkpoint_resumes_with_a_warning(tmp_path):
     with pytest.warns(UserWarning, match="no optimiser state"):
         result = train(config, resume=True)
     assert result["status"] == "finished"
+
+
+def _numbers(state: dict) -> int:
+    return sum(v.numel() for v in state.values())
+
+
+def _kept_fraction(actor: int, critic: int) -> float:
+    """Actor, twin critic and its target, of those plus Adam's two moments of actor and critic."""
+    return (actor + 2 * critic) / (3 * actor + 4 * critic)
+
+
+def test_a_stripped_checkpoint_is_a_little_under_half_the_file(tmp_path):
+    """runio.strip_optimizer_states' docstring: 0.45 for the Pendulum networks (measured on a
+    real 256 x 256 checkpoint here, and counted) and for HumanoidStandup's (counted on the
+    shipped networks)."""
+    sac = SACConfig(hidden=(256, 256), batch_size=32, learning_starts=100, buffer_size=1000)
+    config = TrainConfig(
+        env_id="Pendulum-v1", steps=150, seed=3, out=str(tmp_path / "run"), sac=sac,
+        eval_every=150, eval_episodes=1, checkpoint_every=150, progress_bar=False,
+    )  # fmt: skip
+    train(config)
+    path = tmp_path / "run/checkpoint.pt"
+    full_bytes = path.stat().st_size
+    assert minisac.runio.strip_optimizer_states(path)
+    measured = path.stat().st_size / full_bytes
+    agent = torch.load(path, weights_only=False)["agent"]
+    expected = _kept_fraction(_numbers(agent["actor"]), _numbers(agent["critic"]))
+    assert abs(measured - expected) < 0.005 and round(expected, 2) == 0.45, (measured, expected)
+    shipped = find_results_dir() / "humanoidstandup_sac_s0/checkpoint.pt"
+    agent = torch.load(shipped, weights_only=False)["agent"]
+    assert _numbers(agent["critic_target"]) == _numbers(agent["critic"])
+    assert round(_kept_fraction(_numbers(agent["actor"]), _numbers(agent["critic"])), 2) == 0.45

@@ -287,8 +287,10 @@ EXERCISES: tuple[ExerciseSpec, ...] = (
         stub_docstring=(
             "−log α · mean_B[Σ_a π log π + H̄], a scalar; the gradient flows only into log_alpha.\n"
             "\n"
-            "The α-form −α · mean_B[Σ_a π log π + H̄] (CleanRL's) is accepted too: the same\n"
-            "minimum, a gradient α times the log-α form's. float64, compared at 1e-8 (absolute and\n"
+            "The α-form −α · mean_B[Σ_a π log π + H̄] is accepted too (CleanRL's continuous SAC\n"
+            "uses it; its sac_atari.py also averages over the actions, which divides it by their\n"
+            "number): the same zero of the gradient, where the mean entropy equals H̄, and a\n"
+            "gradient α times the log-α form's. float64, compared at 1e-8 (absolute and\n"
             "relative). The inputs are not modified."
         ),
     ),

@@ -627,7 +627,8 @@ def check_actor_loss(fn: Callable, seed: int = 0) -> None:
 def _temperature_forms(log_alpha, probs, log_probs, target_entropy) -> dict[str, tuple]:
     """The two accepted temperature losses and their gradients with respect to log α.
 
-    Both are minimised where the policy's mean entropy equals the target. Their gradients with
+    Neither has a minimum in log α (the bracket is a constant); both have zero gradient exactly
+    where the policy's mean entropy equals the target. Their gradients with
     respect to log α are −bracket (the log-α form, the course's) and −α · bracket (the α-form,
     CleanRL's): the same sign, the α-form's α times the log-α form's (smaller only while
     α < 1). Computed on the check's own copies.
@@ -662,6 +663,12 @@ def _temperature_mistakes(la, p, lp, target_entropy) -> dict[str, torch.Tensor]:
         "you averaged log π uniformly over actions; weight it by π(a|s)": -la
         * (lp.mean(-1) + target_entropy).mean(),
         "you summed over the batch; take the MEAN over states": -la * bracket.sum(),
+        "you averaged over the actions too (as CleanRL's sac_atari.py does), which divides the "
+        "loss by the number of actions: sum π(a|s)(log π(a|s) + H̄) over actions, then average "
+        "over states": -la * (p * (lp + target_entropy)).mean(),
+        "you averaged over the actions too, in the α-form (CleanRL's sac_atari.py), which "
+        "divides the loss by the number of actions: sum over actions, then average over states": -la.exp()
+        * (p * (lp + target_entropy)).mean(),
     }
 
 
@@ -719,9 +726,11 @@ def check_temperature_loss(fn: Callable, seed: int = 0) -> None:
         passed(
             name,
             "you wrote the α-form −α · mean[log π + H̄] (CleanRL's), which is accepted: it has "
-            "the same minimum (mean entropy = target) as the course's −log α · mean[log π + H̄], "
-            f"but its gradient with respect to log α is α = {alpha} times the log-α form's (same "
-            "sign), so α moves more slowly when it is small; the policy gets no gradient",
+            "the same zero of the gradient (mean entropy = target) as the course's "
+            f"−log α · mean[log π + H̄], and its gradient with respect to log α is α = {alpha} "
+            "times the log-α form's (same sign); Adam, which divides by the gradient's running "
+            "size, then moves log α at about the same rate in both forms; the policy gets no "
+            "gradient",
         )
         return
     passed(
