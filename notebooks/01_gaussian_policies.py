@@ -752,8 +752,10 @@ for i, alpha in enumerate(ALPHAS):
 # %% [markdown]
 # First a check of the identity above. For each fit, the KL computed on the grid should
 # equal the Monte-Carlo actor loss divided by $\alpha$ plus $\log Z_\alpha$. Then a summary:
-# where each fit put its mode ($\tanh$ of `loc`) and its $\mathrm{KL}(\pi\Vert p_\alpha)$. The
-# column "mass right" is the share of $p_\alpha$ on the right peak ($a>0.1$).
+# where each fit put its mode action ($\tanh$ of `loc`, the action SAC evaluates with; the
+# squashed density's own peak is never nearer to 0: `TanhNormal.mode`'s docstring) and its
+# $\mathrm{KL}(\pi\Vert p_\alpha)$. The column "mass right" is the share of $p_\alpha$ on the
+# right peak ($a>0.1$).
 
 # %%
 with torch.no_grad():

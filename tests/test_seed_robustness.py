@@ -18,6 +18,7 @@ they exist.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -25,10 +26,18 @@ import jupytext
 import numpy as np
 import pytest
 import torch
-from scipy.stats import norm
+from scipy.optimize import brentq
+from scipy.stats import nct, norm
 
 ROOT = Path(__file__).resolve().parents[1]
 NB03 = ROOT / "notebooks" / "03_soft_bellman_critics.py"
+
+
+def seed_record() -> dict:
+    """results/seed_robustness.json: the replays of many seeds (tools/seed_records.py)."""
+    return json.loads((ROOT / "results" / "seed_robustness.json").read_text())
+
+
 CELL_RATE = 1e-3
 
 
@@ -66,6 +75,30 @@ def z_needed(n_margins: int, cell_rate: float = CELL_RATE) -> float:
 def margins_z(margins: dict[str, list[float]]) -> dict[str, float]:
     """Mean over seeds divided by the standard deviation over seeds, per margin."""
     return {name: float(np.mean(m) / np.std(m, ddof=1)) for name, m in margins.items()}
+
+
+def tolerance_rate(z: float, n_seeds: int, confidence: float = 0.95) -> float:
+    """The largest fraction of seeds that can fail, at ``confidence``, for a margin whose mean
+    over ``n_seeds`` seeds is ``z`` of its sample standard deviations above 0 (normal margins).
+
+    It inverts the one-sided normal tolerance factor k(n, p) = t'_{n−1}(δ = z_p √n) / √n, the
+    ``confidence`` quantile of the noncentral t over √n: ``mean − k s > 0`` holds with that
+    confidence only if at most p of all seeds fail. Unlike Φ(−z), it counts the uncertainty of
+    both the mean and the sd of a few seeds."""
+
+    def factor(p: float) -> float:
+        return float(nct.ppf(confidence, n_seeds - 1, -norm.ppf(p) * math.sqrt(n_seeds)))
+
+    if z * math.sqrt(n_seeds) >= factor(1e-15):
+        return 1e-15
+    return float(brentq(lambda p: factor(p) - z * math.sqrt(n_seeds), 1e-15, 0.5))
+
+
+def cell_rate_bound(margins: dict[str, list[float]], confidence: float = 0.95) -> float:
+    """Bonferroni over a cell's margins of :func:`tolerance_rate`: the cell fails for at most
+    this fraction of seeds (each margin's bound at ``confidence``)."""
+    z = margins_z(margins)
+    return sum(tolerance_rate(z[name], len(m), confidence) for name, m in margins.items())
 
 
 # ---------------------------------------------------------------- notebook 03, section 3
@@ -124,11 +157,26 @@ def test_nb03_noise_model_asserts_fail_for_under_1e_3_of_seeds(nb03_noise_margin
     needed = z_needed(len(z))
     low = {name: round(value, 1) for name, value in z.items() if value < needed}
     assert not low, f"z below {needed:.2f} (Bonferroni over {len(z)} margins): {low}"
+    bound = cell_rate_bound(nb03_noise_margins)
+    print(f"noise model cell: at 95 % confidence it fails for at most {bound:.1e} of seeds")
+    assert bound < 2e-4, bound  # notebook 03's comment: "fewer than 2e-4 at 95 % confidence"
 
 
 def test_z_needed_is_the_bonferroni_normal_tail():
     assert math.isclose(z_needed(1), 3.09, abs_tol=0.01)
     assert math.isclose(z_needed(9), 3.69, abs_tol=0.01)
+
+
+def test_the_tolerance_rate_counts_the_few_seeds_and_tends_to_the_normal_tail():
+    """z = 4.3 from 12 seeds bounds the rate only to 3.5e-3 (Φ(−4.3) is 8.5e-6); with 10⁵
+    seeds the bound nears Φ(−z). A cell's bound adds its margins' rates."""
+    assert math.isclose(tolerance_rate(4.3, 12), 3.5e-3, rel_tol=0.05)
+    assert math.isclose(tolerance_rate(3.0, 100_000), norm.cdf(-3.0), rel_tol=0.05)
+    assert tolerance_rate(3.0, 12) > tolerance_rate(3.0, 40) > norm.cdf(-3.0)
+    rng = np.random.default_rng(0)
+    margins = {"a": list(rng.normal(4.0, 1.0, 40)), "b": list(rng.normal(5.0, 1.0, 40))}
+    z = margins_z(margins)
+    assert math.isclose(cell_rate_bound(margins), sum(tolerance_rate(v, 40) for v in z.values()))
 
 
 # ---------------------------------------------------------------- notebook 03, trained critics
@@ -242,10 +290,13 @@ def test_nb03_trained_critics_pass_for_every_seed(nb03_training):
 
 
 def test_nb03_trained_critics_fail_for_under_1e_3_of_seeds(nb03_training):
+    """The normal estimate from these 12 seeds; the 95 % bound of the rate needs the 40 seeds
+    of the record (tests/test_seed_robustness_record.py), since 12 pin it only to about 1e-2."""
     z = margins_z(nb03_training)
     needed = z_needed(len(z))
     for name, value in z.items():  # shown with pytest -s: the rates quoted in the notebook
         print(f"{name:45s} z = {value:6.1f}  min margin {min(nb03_training[name]):+.4f}")
+    print(f"95 % bound of the cell's rate from these seeds: {cell_rate_bound(nb03_training):.1e}")
     low = {name: round(value, 1) for name, value in z.items() if value < needed}
     assert not low, f"z below {needed:.2f} (Bonferroni over {len(z)} margins): {low}"
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2
-from test_seed_robustness import NB05_LIVE_MEASURED, z_needed
+from test_seed_robustness import NB05_LIVE_MEASURED, cell_rate_bound, z_needed
 
 RECORD = json.loads(
     (Path(__file__).resolve().parents[1] / "results" / "seed_robustness.json").read_text()
@@ -121,3 +121,32 @@ def test_nb01_score_function_figures():
     assert (round(law.mean(), 3), round(law.std(ddof=1), 3)) == (1.024, 0.004)
     assert round((300 - abs(growth.mean() - 1200)) / growth.std(ddof=1), 1) == 5.6
     assert (0.1 - abs(law.mean() - 1)) / law.std(ddof=1) > 5
+
+
+def recorded_cell_margins() -> dict[str, dict[str, list[float]]]:
+    """The asserts of each recorded cell as margins over its recorded seeds (> 0: it holds)."""
+    live = RECORD["nb05_live_run"]
+    variance = RECORD["nb00b_variance"]["runs"]
+    score = RECORD["nb01_score_function"]["runs"]
+    return {
+        "nb05 live run (8 seeds)": {
+            "alpha falls": [r["alpha"][0] - r["alpha"][1] for r in live],
+            "critic loss falls (log)": [math.log(r["q_loss"][0] / r["q_loss"][1]) for r in live],
+        },
+        "nb00b variances (100 seeds)": {
+            name: [r[name] - 1 for r in variance]
+            for name in ("tv0 / (2 tv1)", "tv1 / (2 tv3)", "tv3 / tv4", "tv2 / tv3")
+        },
+        "nb01 score function (300 seeds)": {
+            "|growth - 1200| < 300": [300 - abs(r["growth"] - 1200) for r in score],
+            "|ratio to d^2 - 1| < 0.1": [0.1 - abs(r["to_d2_law"] - 1) for r in score],
+        },
+    }
+
+
+def test_every_recorded_cell_fails_for_under_1e_3_of_seeds_at_95_percent():
+    """CONTRIBUTING (Claims): the rate of a measured cell is a 95 % bound that counts the
+    seeds' own uncertainty (cell_rate_bound; normal margins assumed), not Φ(−z)."""
+    for cell, margins in recorded_cell_margins().items():
+        assert all(v > 0 for m in margins.values() for v in m), cell
+        assert cell_rate_bound(margins) < 1e-3, cell
