@@ -41,6 +41,12 @@ except ImportError:
 
 RAY = str(Path(sys.executable).with_name("ray"))
 NODE = ["--num-cpus=1", "--object-store-memory=100000000", "--node-ip-address=127.0.0.1"]
+# Ray runs its workers at nice 15 (worker_niceness, src/ray/common/ray_config_def.h), so that
+# its own processes keep the CPU. Beside busy nice-0 processes such a worker gets about 3 % of
+# a core (CFS weights 36 against 1024), and this test's runs took 6 to 11 minutes beside two
+# CPU burners instead of under one. Its nodes give their workers the priority of every other
+# process here, as the local sweep's workers have.
+NODE_ENVIRONMENT = {"RAY_worker_niceness": "0"}
 
 
 def free_port() -> int:
@@ -50,7 +56,8 @@ def free_port() -> int:
 
 
 def ray_cli(*args: str) -> None:
-    done = subprocess.run([RAY, *args], env=environment(), capture_output=True, text=True)
+    env = {**environment(), **NODE_ENVIRONMENT}
+    done = subprocess.run([RAY, *args], env=env, capture_output=True, text=True)
     assert done.returncode == 0, f"ray {' '.join(args)} failed:\n{done.stdout}\n{done.stderr}"
 
 
