@@ -238,8 +238,10 @@ print(
 print("critic 1 minus exact:")
 print(tidy(Q_learned[0] - Q_exact, 2))
 CRITIC_TOLERANCE = 0.1
-# Any seed: 12 torch seeds in tests/test_seed_robustness.py all pass, margin 4.8 sample sd from
-# failing (12 seeds pin a tail rate only roughly; the test asks at least 3.8 of every margin).
+# Any seed: results/seed_robustness.json replays this notebook's training cells for torch seeds
+# 0-39 (tests/test_seed_robustness.py replays 0-11 against it). All pass, and at 95 % confidence
+# this assert fails for under 1e-3 of seeds (9e-4: a normal tolerance bound, which counts that 40
+# seeds only estimate the margin's mean and spread; the margins are assumed normal).
 assert errors_1[-1] < CRITIC_TOLERANCE, errors_1[-1]
 
 # %%
@@ -346,9 +348,8 @@ for tau, row in summary.items():
     )
 
 fast, default, slow = summary[1.0], summary[0.005], summary[0.0005]
-# Any seed: tests/test_seed_robustness.py reruns this cell for 12 torch seeds and asks every
-# margin below to lie at least 3.8 standard deviations from failing (the cell fails for under
-# 1e-3 of seeds). The ratios, over seeds 0-29 (results/seed_robustness.json): tau = 1 wobbles
+# Any seed: torch seeds 0-39 all pass, and at 95 % confidence the cell fails for under 1e-3 of
+# seeds (Bonferroni over its 9 margins; see section 1). The ratios, over seeds 0-29: tau = 1 wobbles
 # 2.6-4.7 times as much as tau = 0.005 and 4.1-7.5 times as much as tau = 0.0005; its late worst
 # error is 1.5-2.3 times its late mean, tau = 0.005's 1.13-1.32 times.
 # Speed: tau = 1 gets below 0.5 within a few hundred steps, the lagging targets take thousands.
@@ -359,7 +360,6 @@ assert slow["first"] is None
 assert fast["mean"] < default["mean"] < slow["mean"]
 # ... but stability runs the other way: tau = 1 wobbles more than the others.
 assert fast["wobble"] > 1.5 * default["wobble"] and fast["wobble"] > 2.5 * slow["wobble"]
-assert default["wobble"] > slow["wobble"]  # and the slowest target is the smoothest
 assert fast["worst"] > 1.1 * fast["mean"] and default["worst"] < 1.5 * default["mean"]
 
 # %% [markdown]
@@ -377,8 +377,10 @@ assert fast["worst"] > 1.1 * fast["mean"] and default["worst"] < 1.5 * default["
 # * **$\tau = 0.005$** is smooth and still improving steadily at the end, but slow: a round of
 #   bootstrapping takes about $1/\tau = 200$ steps and shrinks the error by only about
 #   $\gamma$, so the error falls by a factor $e$ only every $1/(\tau(1-\gamma)) = 4000$ steps.
-# * **$\tau = 0.0005$** is smoother still and ten times slower again: far too slow for this
-#   budget.
+# * **$\tau = 0.0005$** wobbled less than $\tau = 0.005$ in each of the 40 recorded seeds
+#   (results/seed_robustness.json), though not by a margin that holds for any seed at the
+#   course's 1e-3 (so there is no assert on it), and it is ten times slower again: far too slow
+#   for this budget.
 #
 # A full SAC run is hundreds of thousands of steps or more (the shipped HumanoidStandup run of
 # notebook 05: 300 000), so its default $\tau = 0.005$ pays little for the speed it loses, and
@@ -527,7 +529,9 @@ single, twin = compounded["soft, 1 critic"], compounded["soft, min of 2"]
 # For any seed of the noise: tests/test_seed_robustness.py runs this cell for 100 seeds and
 # measures each margin (left side minus right side) in standard deviations over the seeds, z.
 # The false-alarm rate beside each assert is the one-sided normal tail at its smallest z; the
-# cell as a whole fails for fewer than 1e-3 of seeds (Bonferroni over its 9 margins).
+# cell as a whole fails for fewer than 1e-3 of seeds (Bonferroni over its 9 margins), and for
+# fewer than 2e-4 at 95 % confidence once the 100 seeds' own uncertainty is counted (a normal
+# tolerance bound).
 # A single critic overestimates at every noise level, one step and after bootstrapping ...
 assert np.all(one_step["soft, 1 critic"] > 0) and np.all(one_step["hard, 1 critic"] > 0)  # z 20
 assert np.all(single > 0) and np.all(np.diff(single) > 0)  # z 7: rate < 1e-12
@@ -941,7 +945,8 @@ print("learned policy:")
 print(tidy(pi_learned, 2, spread=SAC_SPREAD))
 print("soft-optimal policy (soft_policy_iteration):")
 print(tidy(pi_star, 2))
-# Any seed: 12 torch seeds all pass, margins 4.3 and 7.2 sample sd from failing (see section 1).
+# Any seed: torch seeds 0-39 all pass; at 95 % confidence the pair fails for under 3e-4 of seeds
+# (see section 1).
 assert history["policy error"][-1] < POLICY_TOLERANCE
 assert history["Q error"][-1] < Q_TOLERANCE
 
@@ -1029,7 +1034,7 @@ for _ in range(2000):
 V_learned = V_psi.detach().double().numpy()
 print("exact soft V^pi:", tidy(V_exact, 2))
 v_error = np.abs(V_learned - V_exact).max()
-assert v_error < 0.03  # any seed of v_rng: 12 seeds pass, margin 6.4 sample sd (see section 1)
+assert v_error < 0.03  # any seed of v_rng: 40 pass; at 95 %, under 1e-6 fail (see section 1)
 print("V_psi after 2000 steps on J_V matches it to within 0.03 in every state")
 # Without the entropy term the same regression learns the hard value instead: off by alpha H.
 gap = V_exact - (pi_fixed * Q_exact).sum(1)

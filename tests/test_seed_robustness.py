@@ -2,18 +2,17 @@
 
 A notebook's assert on a sampled or learned quantity must hold for any seed a student might
 pick, at a false-alarm rate of at most 1e-3 (CONTRIBUTING.md, Claims). These tests run the
-notebook's own cells (from the jupytext source) with the seed replaced. They check two things:
-every seed passes, and each assert's margin (the quantity minus its threshold) lies at least
-``Z_CELL`` of its standard deviations over the seeds from failing. The rate quoted beside an
-assert in the notebook is the normal tail at the measured z, one-sided, Φ(−z). The test asks for
-z ≥ ``Z_CELL`` for every margin of a cell, with Bonferroni over the cell's margins, so the whole
-cell fails for at most 1e-3 of seeds (normal approximation of the margins).
+notebook's own cells (from the jupytext source) with the seed replaced, and measure each
+assert's margin (the quantity minus its threshold; > 0 when it holds) over the seeds.
 
-That rate is an estimate, not a bound: z uses the sample standard deviation of a few seeds (12
-for notebook 03's training cells), and with 11 degrees of freedom the one-sided 95 % upper
-confidence limit of the true one is about 1.55 times the sample's, so the true rate may be
-higher. The records of ``results/seed_robustness.json`` (30 to 300 seeds) pin it better where
-they exist.
+The rate is bounded at 95 % confidence by :func:`cell_rate_bound`: a one-sided normal
+tolerance bound per margin (it counts that a few seeds only estimate the margin's mean and
+spread), Bonferroni over a cell's margins. The margins are assumed normal over seeds. The
+normal tail at the seeds' own z, Φ(−z), is only an estimate, and can be far too low with a few
+seeds. Where the bound needs more seeds than a test can afford (notebook 03's training cells:
+40), a replay of them is recorded in ``results/seed_robustness.json`` (``tools/seed_records.py``),
+``tests/test_seed_robustness_record.py`` bounds the rates from it, and the slow tests here
+replay some of those seeds and check that they still give the recorded margins.
 """
 
 from __future__ import annotations
@@ -260,6 +259,27 @@ def nb03_training_margins(seed: int) -> dict[str, float]:
 
 
 NB03_TRAINING_SEEDS = range(12)
+# The notebook cells whose asserts nb03_training_margins measures, and each cell's margins. The
+# one margin left out ("wobble: tau=0.005 > tau=0.0005") is a sentence of section 2's text that
+# the record backs for its 40 seeds; it has no assert, as it is not far enough from failing.
+NB03_CELLS = {
+    "section 1": ["section 1: max |Q - Q^pi| < 0.1"],
+    "section 2": [
+        "tau=1 below 0.5 before step 500",
+        "tau=0.005 not below 0.5 by step 1000",
+        "tau=0.0005 never below 0.5",
+        "late mean: tau=1 < tau=0.005",
+        "late mean: tau=0.005 < tau=0.0005",
+        "wobble: tau=1 > 1.5 x tau=0.005",
+        "wobble: tau=1 > 2.5 x tau=0.0005",
+        "worst: tau=1 > 1.1 x its mean",
+        "worst: tau=0.005 < 1.5 x its mean",
+    ],
+    "section 4": ["section 4: |pi - softmax(Q/alpha)| < 1e-3"],
+    "section 6": ["section 6: policy error < 0.02", "section 6: Q error < 0.1"],
+    "section 7": ["section 7: max |V_psi - V| < 0.03"],
+}
+NB03_ASSERTED = [name for names in NB03_CELLS.values() for name in names]
 
 
 def nb03_target_network_ratios(seed: int) -> dict[str, float]:
@@ -285,20 +305,21 @@ def nb03_training() -> dict[str, list[float]]:
 
 
 def test_nb03_trained_critics_pass_for_every_seed(nb03_training):
-    failing = {name: sum(v <= 0 for v in m) for name, m in nb03_training.items()}
+    failing = {name: sum(v <= 0 for v in nb03_training[name]) for name in NB03_ASSERTED}
     assert not any(failing.values()), failing
 
 
-def test_nb03_trained_critics_fail_for_under_1e_3_of_seeds(nb03_training):
-    """The normal estimate from these 12 seeds; the 95 % bound of the rate needs the 40 seeds
-    of the record (tests/test_seed_robustness_record.py), since 12 pin it only to about 1e-2."""
-    z = margins_z(nb03_training)
-    needed = z_needed(len(z))
-    for name, value in z.items():  # shown with pytest -s: the rates quoted in the notebook
-        print(f"{name:45s} z = {value:6.1f}  min margin {min(nb03_training[name]):+.4f}")
-    print(f"95 % bound of the cell's rate from these seeds: {cell_rate_bound(nb03_training):.1e}")
-    low = {name: round(value, 1) for name, value in z.items() if value < needed}
-    assert not low, f"z below {needed:.2f} (Bonferroni over {len(z)} margins): {low}"
+def test_nb03_trained_critics_match_their_record(nb03_training):
+    """Seeds 0-11 replayed now give the margins that the 40-seed record holds for them, each
+    within a quarter of the margin's spread over the record's seeds: the record, from which
+    tests/test_seed_robustness_record.py bounds the cells' rates, still describes the
+    notebook's cells (training amplifies rounding, so not bit for bit across CPUs)."""
+    recorded = seed_record()["nb03_training_margins"]["runs"]
+    assert set(nb03_training) == set(recorded[0]) - {"seed"}
+    for name, live in nb03_training.items():
+        spread = np.std([run[name] for run in recorded], ddof=1)
+        for seed, value in zip(NB03_TRAINING_SEEDS, live, strict=True):
+            assert abs(value - recorded[seed][name]) <= 0.25 * spread + 1e-9, (name, seed, value)
 
 
 # ---------------------------------------------------------------- notebook 00b, variances

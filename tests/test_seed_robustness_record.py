@@ -4,7 +4,8 @@ checked against the record of that measurement, ``results/seed_robustness.json``
 The record holds what ``tests/test_seed_robustness.py``'s replay functions returned for many
 seeds (2026-12-24): the moving-target episode of notebook 04 for reset seeds 0-299, the shipped
 HumanoidStandup agent's episode for 46 episode seeds, notebook 05's live 2000-step run for
-seeds 1-8, and notebook 03's target-network runs for seeds 0-29. That file's slow tests replay
+seeds 1-8, notebook 03's target-network runs for seeds 0-29, and the margins of notebook
+03's training cells for seeds 0-39. That file's slow tests replay
 some of those seeds (notebook 03's: 0-11); this one recomputes every quoted
 statistic from the record, so that each number of the notebooks' text and comments has its
 source one step away.
@@ -18,7 +19,12 @@ from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2
-from test_seed_robustness import NB05_LIVE_MEASURED, cell_rate_bound, z_needed
+from test_seed_robustness import (
+    NB03_CELLS,
+    NB05_LIVE_MEASURED,
+    cell_rate_bound,
+    z_needed,
+)
 
 RECORD = json.loads(
     (Path(__file__).resolve().parents[1] / "results" / "seed_robustness.json").read_text()
@@ -150,3 +156,28 @@ def test_every_recorded_cell_fails_for_under_1e_3_of_seeds_at_95_percent():
     for cell, margins in recorded_cell_margins().items():
         assert all(v > 0 for m in margins.values() for v in m), cell
         assert cell_rate_bound(margins) < 1e-3, cell
+
+
+# Notebook 03's comments: each training cell's 95 % bound over torch seeds 0-39.
+NB03_QUOTED_BOUNDS = {
+    "section 1": 1e-3,
+    "section 2": 1e-3,
+    "section 4": 1e-6,
+    "section 6": 3e-4,
+    "section 7": 1e-6,
+}
+
+
+def test_nb03_training_cells_fail_for_under_their_quoted_rates():
+    """Notebook 03's training cells over torch seeds 0-39: every assert holds for every seed,
+    each cell's 95 % bound is under the rate its comment quotes (section 1's 9e-4 too), and
+    tau = 0.0005 wobbled less than tau = 0.005 in each seed (the text's claim, no assert)."""
+    runs = RECORD["nb03_training_margins"]["runs"]
+    assert [r["seed"] for r in runs] == list(range(40))
+    for cell, names in NB03_CELLS.items():
+        margins = {name: [r[name] for r in runs] for name in names}
+        assert all(v > 0 for m in margins.values() for v in m), cell
+        assert cell_rate_bound(margins) < NB03_QUOTED_BOUNDS[cell], cell
+    section_1 = {name: [r[name] for r in runs] for name in NB03_CELLS["section 1"]}
+    assert round(cell_rate_bound(section_1), 4) == 0.0009
+    assert all(r["wobble: tau=0.005 > tau=0.0005"] > 0 for r in runs)
