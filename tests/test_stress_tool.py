@@ -83,3 +83,14 @@ def test_the_file_of_a_test_id():
     tool = load_tool()
     assert tool.file_of_test("tests.test_cli::test_x") == "tests/test_cli.py"
     assert tool.file_of_test("tests.e2e.test_site::test_y") == "tests/e2e/test_site.py"
+
+
+def test_resuming_refuses_another_number_of_burners(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "stress.json"
+    tool = load_tool()
+    monkeypatch.setattr(tool, "changed_since", lambda commit, tests: [])
+    out.write_text(json.dumps({"commit": "abc", "burners": 2, "sessions": [], "runs": {
+        "idle": [], "loaded": []}}))  # fmt: skip
+    with pytest.raises(SystemExit):
+        tool.main(["--repeats", "1", "--burners", "1", "--out", str(out), "--resume", *SELECTION])
+    assert "was loaded with --burners 2, not 1" in capsys.readouterr().err

@@ -165,6 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.resume:
         record, runs = resumed(args.out)
+        if record.get("burners", args.burners) != args.burners:
+            parser.error(
+                f"{args.out} was loaded with --burners {record['burners']}, not "
+                f"{args.burners}: resume with --burners {record['burners']}, or start a new run"
+            )
         record["sessions"].append(session)
     else:
         runs = {"idle": [], "loaded": []}
