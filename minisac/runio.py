@@ -141,8 +141,8 @@ def strip_optimizer_states(path: str | Path) -> bool:
     evaluating and querying the critic give the same numbers, and the file shrinks to a little
     under half: it keeps the actor, the twin critic and its target (a + 2c numbers, for a
     actor and c critic parameters) of the 3a + 4c a full one holds with Adam's two moments of
-    the actor and the critic (0.45 for the
-    Pendulum networks and for HumanoidStandup's; tests/test_train.py). A stripped
+    the actor and the critic (0.45 for the Pendulum networks and for HumanoidStandup's;
+    tests/test_train.py). With τ = 1 there is no target, so less is kept. A stripped
     ``checkpoint.pt`` still resumes: ``train --resume`` warns that Adam restarts from zero.
     Returns False (and leaves the file alone) when there was nothing to drop.
     """
