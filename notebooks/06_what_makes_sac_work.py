@@ -40,7 +40,7 @@
 #    entropy bonus does to exploration, to the return and to robustness; then $\alpha = 0$
 #    against the automatic temperature on the maze;
 # 2. **target networks**: $\tau = 1$ (none), $0.005$ (SAC's default) and $0.0005$; then $\tau = 1$
-#    against $0.005$ on Hopper;
+#    against $0.005$ on Hopper and on the sparse maze;
 # 3. **Q-function stability**: one critic against clipped double-Q, measured the honest way:
 #    the critic's $Q(s,a)$ against Monte-Carlo soft returns of the same policy, on Pendulum and
 #    on Hopper;
@@ -54,7 +54,7 @@
 # `seed_band` the error bars, all with this one rule. Three seeds is few: read a band as "how
 # much the seeds disagree", not as a confidence interval.
 #
-# **Intervals** (sections 1.6, 2.1 and 3.1). Each run is summarised by one number: its mean
+# **Intervals** (sections 1.6, 2.1, 2.2 and 3.1). Each run is summarised by one number: its mean
 # over its last three evaluations, or its critic's mean bias at a snapshot. A setting's interval
 # is the 95 % percentile bootstrap of the mean over its 5 seeds
 # (`minisac.analysis.bootstrap_interval`, 20 000 resamples, seeded; the method of rliable,
@@ -1030,6 +1030,84 @@ display(
         "these runs, not as a test. Section 3.1 shows what their critic looked like. What would "
         "decide the return question: more seeds and longer runs, with the score fixed in "
         "advance."
+    )
+)
+
+# %% [markdown]
+# ### 2.2 The target network on the maze
+#
+# The sweep `pointmaze_tau` trains section 1.6's maze agent (automatic temperature, no HER,
+# 128 × 128 networks, 5 seeds, 20 000 steps) with $\tau = 1$ and with SAC's default
+# $\tau = 0.005$, with the same code on the same machine. The score is section 1.6's: a run's
+# mean success rate over the evaluations at steps 15 000, 17 500 and 20 000. Then
+# `python -m minisac critic-bias` measured every run's critic at its snapshots of 10 000 and
+# 20 000 steps against Monte-Carlo soft returns, as section 3.1 does on Hopper: 8 seeded
+# rollouts of the stochastic policy, the first 1000 steps of each as test points, and 500 more
+# steps summed after each. The maze never terminates, so the sum stops at 500 steps, and
+# $\gamma^{500} = 0.007$ of the return's scale is left out.
+
+# %%
+PT = SWEEPS / "pointmaze_tau"
+pt_spec = print_spec(PT)
+print("critic_bias.COMMAND.txt:", (PT / "critic_bias.COMMAND.txt").read_text().strip())
+assert pt_spec["base"] == pm_spec["base"] and pt_spec["grid"] == {"tau": [1.0, 0.005]}
+MAZE_TAU = {f"τ = {t:g}": select_runs(finished_runs(PT), tau=t) for t in (0.005, 1.0)}
+assert all(len(names) == 5 for names in MAZE_TAU.values())  # "5 seeds"
+mt_score = {k: mean_of_evals(PT, n, "success_rate", PM_LAST) for k, n in MAZE_TAU.items()}
+mt_ci = {k: bootstrap_interval(v) for k, v in mt_score.items()}
+mt_diff = difference_interval(mt_score["τ = 0.005"], mt_score["τ = 1"])
+MAZE_BIAS_STEPS = (10000, 20000)
+mt_tables = {
+    k: [read_csv(PT / n / "critic_bias.csv") for n in names] for k, names in MAZE_TAU.items()
+}
+assert all(tuple(t["step"].astype(int)) == MAZE_BIAS_STEPS for ts in mt_tables.values() for t in ts)
+mt_bias = {k: np.stack([t["bias_min"] for t in ts]) for k, ts in mt_tables.items()}  # (5, 2) each
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.3))
+for k, names in MAZE_TAU.items():
+    steps, values = stack_runs(PT, names, "success_rate", file="eval.csv")
+    plot_band(ax1, steps, values, k)
+    plot_band(ax2, np.array(MAZE_BIAS_STEPS), mt_bias[k], k)
+ax1.set(xlabel="environment step", ylabel="success rate (20 deterministic episodes)",
+        title="PointMaze_UMaze-v3, no HER: the target network")  # fmt: skip
+ax2.axhline(0, color="gray", lw=0.8)
+ax2.set(xlabel="snapshot (environment step)", ylabel="mean of Q(s,a) − G per seed",
+        title="The critic against Monte-Carlo soft returns")  # fmt: skip
+for ax in (ax1, ax2):
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+plt.show()
+print("success rate at steps 15000-20000: per seed, then mean [95 % bootstrap interval]")
+for k, v in mt_score.items():
+    print(f"  {k:<10} {np.round(v, 3).tolist()}  {with_interval(mt_ci[k])}")
+print(f"  (τ = 0.005) - (τ = 1): {with_interval(mt_diff)}")
+print("mean of Q(s,a) - G per seed at steps 10000 and 20000")
+for k, v in mt_bias.items():
+    print(f"  {k:<10} " + "  ".join(str(np.round(v[:, j], 1).tolist()) for j in range(2)))
+
+# %%
+# The baseline's runs are bit-identical to section 1.6's automatic runs (every progress.csv
+# column but time), which were trained 3 days earlier at another commit on an AVX2 CPU; this
+# sweep ran on an AVX-512 one. tests/test_nb06_claims.py checks every row of the five pairs.
+same_as_1_6 = np.array_equal(mt_score["τ = 0.005"], pm_score["auto"])
+tau1_below = every_seed_below(mt_score["τ = 1"], mt_score["τ = 0.005"])
+far_at_10k = np.abs(mt_bias["τ = 1"][:, 0]) > np.abs(mt_bias["τ = 0.005"][:, 0]).max()
+assert same_as_1_6 and separates(mt_diff) and mt_diff[0] > 0 and tau1_below  # shipped runs
+assert far_at_10k.sum() == 4 and (mt_bias["τ = 1"][far_at_10k, 0] > 0).sum() == 2
+assert not separates(difference_interval(mt_bias["τ = 1"][:, 1], mt_bias["τ = 0.005"][:, 1]))
+display(
+    Markdown(
+        "Mean success rate at steps 15 000–20 000 (95 % bootstrap interval over 5 seeds): "
+        f"τ = 0.005 {with_interval(mt_ci['τ = 0.005'])}, τ = 1 {with_interval(mt_ci['τ = 1'])}. "
+        + verdict(mt_diff, "τ = 0.005 minus τ = 1", "τ = 0.005", "τ = 1")
+        + " Every τ = 1 seed scored below every τ = 0.005 seed; if τ made no difference, that "
+        "would happen by chance with probability 1/252 (one of the C(10, 5) ways to split ten "
+        "runs into two groups of five). So on this sparse maze, unlike on Hopper at the same "
+        "budget (section 2.1), **the target network is needed**. The critic panel shows less "
+        "than one might expect: at 10 000 steps four of the five τ = 1 critics were off from the "
+        "Monte-Carlo return by more than any τ = 0.005 critic, two too high and two too low, "
+        "but by 20 000 steps the two settings' mean biases are not separated. That description "
+        "was read off these ten runs after training, not fixed in advance, and what the critic "
+        "does between the two snapshots is not measured here."
     )
 )
 

@@ -87,6 +87,7 @@ FIVE_SEED = {
     "pointmaze_alpha": ("PointMaze_UMaze-v3", 20000, 1000, 20),
     "hopper_critics": ("Hopper-v5", 20000, 5000, 5),
     "hopper_tau": ("Hopper-v5", 20000, 5000, 5),
+    "pointmaze_tau": ("PointMaze_UMaze-v3", 20000, 1000, 20),
 }
 
 
@@ -110,7 +111,7 @@ def test_five_seed_sweeps_finished_with_the_stated_settings(sweep):
         assert "command" in config and "git_commit" in config  # provenance beside the run
 
 
-@pytest.mark.parametrize("sweep", ["hopper_critics", "hopper_tau"])
+@pytest.mark.parametrize("sweep", ["hopper_critics", "hopper_tau", "pointmaze_tau"])
 def test_critic_bias_tables_cover_every_run_and_snapshot(sweep):
     """critic_bias.csv (written by `minisac critic-bias`, its command in critic_bias.COMMAND.txt)
     has a row for each snapshot that notebook 06 reads, with Q − G = mean Q − mean G."""
@@ -151,6 +152,47 @@ def test_section_1_6_entropy_bonus_separates_on_the_sparse_maze():
         for a, n in (("auto", auto), (0.0, zero))
     }
     assert entropy[0.0].max() < entropy["auto"].min()
+
+
+def test_section_2_2_the_target_network_separates_on_the_sparse_maze():
+    """tau = 0.005 succeeds more often than tau = 1 at steps 15k-20k (the difference's interval
+    excludes 0), every tau = 1 seed below every tau = 0.005 seed; at 10k four tau = 1 critics
+    are off by more than any tau = 0.005 critic, at 20k the mean biases are not separated."""
+    from minisac.analysis import difference_interval, separates
+
+    names = finished_runs(SWEEPS / "pointmaze_tau")
+    default, none = (select_runs(names, tau=t) for t in (0.005, 1.0))
+    score = {
+        k: _last_evals("pointmaze_tau", n, "success_rate") for k, n in (("d", default), ("n", none))
+    }
+    diff = difference_interval(score["d"], score["n"])
+    assert separates(diff) and diff[0] > 0 and score["n"].max() < score["d"].min()
+    bias_d, bias_n = _bias("pointmaze_tau", default), _bias("pointmaze_tau", none)
+    far = bias_n[np.abs(bias_n[:, 0]) > np.abs(bias_d[:, 0]).max(), 0]
+    assert len(far) == 4 and (far > 0).sum() == 2  # "two too high and two too low"
+    assert not separates(difference_interval(bias_n[:, 1], bias_d[:, 1]))
+
+
+def test_section_2_2_baseline_is_bit_identical_to_section_1_6s_automatic_runs():
+    """pointmaze_tau's tau = 0.005 runs repeat pointmaze_alpha's automatic ones (same settings,
+    another commit, an AVX2 CPU against an AVX-512 one): every progress.csv and eval.csv column
+    but the wall-clock time is identical, row for row."""
+    for seed in range(5):
+        for table in ("progress.csv", "eval.csv"):
+            a = read_csv(SWEEPS / "pointmaze_alpha" / f"alpha=auto__seed={seed}" / table)
+            b = read_csv(SWEEPS / "pointmaze_tau" / f"tau=0.005__seed={seed}" / table)
+            assert list(a) == list(b)
+            for column in a:
+                if column != "time_s":
+                    np.testing.assert_array_equal(a[column], b[column], err_msg=column)
+    machines = [
+        json.loads((SWEEPS / sweep / run / "config.json").read_text())["machine"]["cpu_isa"]
+        for sweep, run in (
+            ("pointmaze_alpha", "alpha=auto__seed=0"),
+            ("pointmaze_tau", "tau=0.005__seed=0"),
+        )
+    ]
+    assert machines == ["avx2", "avx512"]
 
 
 def test_section_3_1_single_critic_overestimates_and_the_return_cannot_tell():
