@@ -54,8 +54,9 @@
 # `seed_band` the error bars, all with this one rule. Three seeds is few: read a band as "how
 # much the seeds disagree", not as a confidence interval.
 #
-# **Intervals** (sections 1.6, 2.1, 2.2 and 3.1). Each run is summarised by one number: its mean
-# over its last three evaluations, or its critic's mean bias at a snapshot. A setting's interval
+# **Intervals** (sections 1.6, 2.1 and 3.1, and section 2.2). Each run is summarised by one
+# number: its mean over its last three evaluations, or its critic's mean bias at a snapshot. A
+# setting's interval
 # is the 95 % percentile bootstrap of the mean over its 5 seeds
 # (`minisac.analysis.bootstrap_interval`, 20 000 resamples, seeded; the method of rliable,
 # Agarwal et al. 2021, which the tests check it against), and a difference between two settings
