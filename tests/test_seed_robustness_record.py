@@ -13,9 +13,7 @@ source one step away.
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2
@@ -23,12 +21,11 @@ from test_seed_robustness import (
     NB03_CELLS,
     NB05_LIVE_MEASURED,
     cell_rate_bound,
+    seed_record,
     z_needed,
 )
 
-RECORD = json.loads(
-    (Path(__file__).resolve().parents[1] / "results" / "seed_robustness.json").read_text()
-)
+RECORD = seed_record()
 
 
 def test_nb04_moving_target_figures():
