@@ -250,6 +250,12 @@ def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--video", default=None, help="FILE.mp4 or FILE.gif (offscreen render)")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu")
+    p.add_argument(
+        "--env-kwargs",
+        type=_env_kwargs,
+        default=None,
+        help="JSON passed to gym.make in place of the run's own (default: the run's)",
+    )
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -264,6 +270,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         seed=args.seed,
         video=args.video,
         device=resolve_device(args.device),
+        env_kwargs=args.env_kwargs,
     )
     keys = ("episodes", "mean_return", "std_return", "success_rate", "mean_length")
     print(json.dumps({k: result[k] for k in keys}))
@@ -397,6 +404,21 @@ register("sweep", add_sweep_arguments, run_sweep_command, "run a grid of setting
 
 
 # ----------------------------------------------------------------------------------------------
+# provenance: the line beside a file that a command wrote
+# ----------------------------------------------------------------------------------------------
+def _write_provenance(path, argv: list[str]) -> None:
+    """One line, date, git commit and command line, for a file the command just wrote."""
+    import datetime
+    import shlex
+
+    from minisac.runio import git_commit
+
+    date = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    command = shlex.join(["python", "-m", "minisac", *argv])
+    path.write_text(f"{date}  git {git_commit()}  {command}\n")
+
+
+# ----------------------------------------------------------------------------------------------
 # critic-bias
 # ----------------------------------------------------------------------------------------------
 def add_critic_bias_arguments(p: argparse.ArgumentParser) -> None:
@@ -411,14 +433,11 @@ def run_critic_bias(args: argparse.Namespace) -> int:
     """Write ``critic_bias.csv`` (one row per snapshot step) into every finished run's folder,
     and the command line, commit and date into the sweep's ``critic_bias.COMMAND.txt``."""
     import csv
-    import datetime
-    import shlex
     from pathlib import Path
 
     import torch
 
     from minisac.analysis import BIAS_COLUMNS, critic_bias_table, finished_runs
-    from minisac.runio import git_commit
 
     torch.set_num_threads(1)
     sweep_dir = Path(args.sweep_dir)
@@ -434,10 +453,8 @@ def run_critic_bias(args: argparse.Namespace) -> int:
             writer.writeheader()
             writer.writerows(rows)
         print(f"{name}: bias_min at steps {args.steps}:", [round(r["bias_min"], 2) for r in rows])
-    date = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    command = shlex.join(["python", "-m", "minisac", *args.argv])
     provenance = sweep_dir / "critic_bias.COMMAND.txt"
-    provenance.write_text(f"{date}  git {git_commit()}  {command}\n")
+    _write_provenance(provenance, args.argv)
     print(f"wrote critic_bias.csv in {len(names)} runs of {sweep_dir}, and {provenance}")
     return 0
 
@@ -447,6 +464,59 @@ register(
     add_critic_bias_arguments,
     run_critic_bias,
     "measure a sweep's critics against Monte-Carlo soft returns",
+)
+
+
+# ----------------------------------------------------------------------------------------------
+# evaluate-sweep
+# ----------------------------------------------------------------------------------------------
+def add_evaluate_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("sweep_dir", help="a sweep folder written by `minisac sweep`")
+    p.add_argument("--name", required=True, help="writes SWEEP_DIR/evaluate_NAME.csv")
+    p.add_argument("--episodes", type=_positive_int, required=True)
+    p.add_argument(
+        "--env-kwargs", type=_env_kwargs, required=True, help="JSON in place of the runs' own"
+    )
+    p.add_argument(
+        "--seed", type=_non_negative_int, default=None, help="default: each run's eval seed"
+    )
+
+
+def run_evaluate_sweep(args: argparse.Namespace) -> int:
+    """Write ``evaluate_NAME.csv`` (one row per finished run) into the sweep folder, and the
+    command line, commit and date into ``evaluate_NAME.COMMAND.txt`` beside it."""
+    import csv
+    import re
+    from pathlib import Path
+
+    import torch
+
+    from minisac.analysis import EVALUATION_COLUMNS, evaluation_table, finished_runs
+
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", args.name):
+        raise ValueError(f"--name {args.name!r}: use letters, digits, '_' and '-' only.")
+    torch.set_num_threads(1)
+    sweep_dir = Path(args.sweep_dir)
+    if not finished_runs(sweep_dir):
+        raise ValueError(f"{sweep_dir} has no finished runs; run `minisac sweep` first.")
+    rows = evaluation_table(sweep_dir, args.episodes, args.env_kwargs, args.seed)
+    table = sweep_dir / f"evaluate_{args.name}.csv"
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=EVALUATION_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    for row in rows:
+        print(f"{row['run']}: return {row['mean_return']:.2f}, success {row['success_rate']:.2f}")
+    _write_provenance(sweep_dir / f"evaluate_{args.name}.COMMAND.txt", args.argv)
+    print(f"wrote {table} ({len(rows)} runs)")
+    return 0
+
+
+register(
+    "evaluate-sweep",
+    add_evaluate_sweep_arguments,
+    run_evaluate_sweep,
+    "evaluate a sweep's finished runs on a variant of their environment",
 )
 
 

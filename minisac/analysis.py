@@ -42,6 +42,7 @@ __all__ = [
     "critic_vs_monte_carlo",
     "difference_interval",
     "eval_rows",
+    "evaluation_table",
     "finished_runs",
     "iqm",
     "iqm_difference_interval",
@@ -227,6 +228,29 @@ def critic_bias_table(
         agent, config = load_agent(run_dir, step=int(step))
         row = critic_bias(agent, config.env_id, seeds, start_steps, horizon, torch_seed=int(step))
         rows.append({"step": int(step), **row})
+    return rows
+
+
+EVALUATION_COLUMNS = ["run", "episodes", "mean_return", "std_return", "success_rate", "mean_length"]
+
+
+def evaluation_table(
+    sweep_dir: str | Path, episodes: int, env_kwargs: dict, seed: int | None = None
+) -> list[dict]:
+    """Each finished run of a sweep, evaluated on another variant of its environment.
+
+    One row per run (:data:`EVALUATION_COLUMNS`, run names sorted): ``episodes`` deterministic
+    episodes of its final checkpoint with ``env_kwargs`` *in place of* the ones it trained
+    with, reset seeds ``seed, seed + 1, …`` (default: each run's own evaluation seeds). The
+    grid values are in the run's name (:func:`parse_run_name`). Used to cross-evaluate agents
+    trained on one task and tested on another (fixed goals against a moving one).
+    """
+    from minisac.train import evaluate
+
+    rows = []
+    for name in finished_runs(sweep_dir):
+        result = evaluate(Path(sweep_dir) / name, episodes, seed, env_kwargs=env_kwargs)
+        rows.append({"run": name, **{k: result[k] for k in EVALUATION_COLUMNS[1:]}})
     return rows
 
 

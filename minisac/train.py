@@ -282,13 +282,15 @@ def evaluate(
     env_id: str | None = None,
     video: str | None = None,
     device: str = "cpu",
+    env_kwargs: dict | None = None,
 ) -> dict:
     """Evaluate a run folder (its checkpoint) or an agent; returns plain data.
 
     For a run folder the default seed is the one its evaluations used (training seed + 100000),
-    so ``evaluate(run_dir, episodes=K)`` reproduces the final row of ``eval.csv``.
+    and the default ``env_kwargs`` the ones it trained with, so ``evaluate(run_dir,
+    episodes=K)`` reproduces the final row of ``eval.csv``. Given ``env_kwargs`` replace the
+    run's (they are not merged): ``{}`` is the environment's own defaults.
     """
-    env_kwargs = {}
     if isinstance(run, SAC):
         if env_id is None:
             raise ValueError("evaluate(agent, ...) needs env_id=...")
@@ -297,7 +299,7 @@ def evaluate(
     else:
         agent, config = load_agent(run, device=device)
         env_id = env_id or config.env_id
-        env_kwargs = config.env_kwargs
+        env_kwargs = config.env_kwargs if env_kwargs is None else env_kwargs
         seed = config.seed + EVAL_SEED_OFFSET if seed is None else seed
     return run_episodes(agent, env_id, episodes, seed, env_kwargs, video)
 

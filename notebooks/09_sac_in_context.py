@@ -24,7 +24,8 @@
 # 3. **The slides' framing**: exploration by add-ons, varied behaviour when the agent cannot see
 #    everything, soft Q-learning as an energy-based model, reparameterisation as the VAE trick,
 #    and bounded actions with a Beta policy.
-# 4. **The maze**: four places where the course's PointMaze differs from the maze document's.
+# 4. **The maze**: four places where the course's PointMaze differs from the maze document's,
+#    and agents trained on the moving target against agents trained on fixed goals.
 # 5. **HumanoidStandup**: the run document's finding that training returns are higher and
 #    noisier than test returns, measured on the shipped run; its schedule of 50 steps then 50
 #    updates against one update per step, on a short shipped sweep; and what v2 → v5 changed.
@@ -38,6 +39,7 @@
 # seconds: it trains nothing.
 
 # %%
+import csv
 import importlib.metadata
 import importlib.util
 import inspect
@@ -54,20 +56,23 @@ from IPython.display import Markdown, display
 from torch import nn
 
 from minisac.analysis import (
+    bootstrap_interval,
     difference_interval,
     finished_runs,
     iqm,
     iqm_interval,
     mean_of_evals,
     select_runs,
+    separates,
 )
-from minisac.distributions import gaussian_log_prob, log1m_tanh_sq
+from minisac.distributions import ActionBounds, gaussian_log_prob, log1m_tanh_sq
 from minisac.envs import make_env, register_robotics
 from minisac.losses import actor_loss, soft_bellman_target
 from minisac.nets import GaussianActor, TwinQ, mlp, target_copy
 from minisac.portable import significant
 from minisac.quiz import load_bank
 from minisac.runio import find_results_dir, read_csv
+from minisac.train import load_agent
 
 torch.set_num_threads(1)
 plt.rcParams["figure.dpi"] = 80
@@ -564,8 +569,8 @@ assert beta.has_rsample  # torch samples Beta with a reparameterised (implicit) 
 #   update per step after the warm-up and none before, as Stable-Baselines3 does (its
 #   `learning_starts`).
 #
-# The moving target itself (`reset_target=True`) is only *evaluated* in the course (notebook
-# 04 §6), with agents trained on fixed goals; training on it is not done here.
+# Notebook 04 §6 only *evaluates* its agent on the moving target (`reset_target=True`), after
+# training it on fixed goals; section 4.1 below trains agents on the moving target.
 
 # %%
 register_robotics()  # imports gymnasium_robotics once, without its notice about other envs
@@ -594,6 +599,154 @@ assert importlib.metadata.version("gymnasium-robotics") == "1.4.2"
 assert "(distance <= 0.45)" in maze_source  # the environment's own radius, 0.45
 assert defaults == {"reward_type": "sparse", "continuing_task": True}
 assert (on_goal, off_goal) == (1.0, 0.0) and env.spec.max_episode_steps == 300
+
+# %% [markdown]
+# ### 4.1 The moving target, trained
+#
+# The maze document's agent learns to reach a *moving* target. Two sweeps compare training on
+# it with training on fixed goals, on `PointMaze_UMaze-v3` without HER, at one set of settings
+# (notebook 06, section 1.6: automatic temperature, 128 × 128 networks, 1000 random steps, 5
+# seeds, 20 000 steps):
+#
+# * **fixed goals**: `pointmaze_tau`'s τ = 0.005 runs (notebook 06, section 2.2), trained on the
+#   default task, where the goal stays put and every step within its radius pays 1;
+# * **moving goal**: `pointmaze_moving_target`, the same settings with
+#   `env_kwargs = {continuing_task = true, reset_target = true}`, where a new goal is drawn each
+#   time the ball reaches the current one, so reaching a goal pays 1 once.
+#
+# Two scores. **Fixed task**: the success rate (the goal reached within 300 steps, 20
+# deterministic episodes) averaged over the evaluations at 15 000, 17 500 and 20 000 steps; the
+# moving sweep's own evaluations measure the same thing, because until the first goal is reached
+# the two tasks are one and the same (checked below). **Moving task**: goals reached in a
+# 1000-step episode with the goal moving, 20 deterministic episodes of each run's final agent,
+# from `python -m minisac evaluate-sweep` (its command is in each sweep's
+# `evaluate_moving.COMMAND.txt`). A run's return on the moving task counts its goals: the reward
+# is computed before the goal moves, and the new goal is drawn more than 0.45 away.
+
+# %%
+FIXED_SWEEP = RESULTS / "sweeps" / "pointmaze_tau"
+MOVING_SWEEP = RESULTS / "sweeps" / "pointmaze_moving_target"
+TRAINED_ON = {  # label -> (sweep folder, run names)
+    "fixed goals": (FIXED_SWEEP, select_runs(finished_runs(FIXED_SWEEP), tau=0.005)),
+    "moving goal": (MOVING_SWEEP, finished_runs(MOVING_SWEEP)),
+}
+moving_spec = (MOVING_SWEEP / "spec.toml").read_text()
+assert "continuing_task = true, reset_target = true" in moving_spec
+for folder in (FIXED_SWEEP, MOVING_SWEEP):
+    print((folder / "evaluate_moving.COMMAND.txt").read_text().strip().split("  ", 2)[2])
+
+
+def evaluation_csv(folder, name):
+    # {run name: row} of a sweep's evaluate_NAME.csv (python -m minisac evaluate-sweep)
+    with (folder / f"evaluate_{name}.csv").open() as f:
+        return {
+            row["run"]: {k: float(v) for k, v in row.items() if k != "run"}
+            for row in csv.DictReader(f)
+        }
+
+
+LATE = (15000, 17500, 20000)
+fixed_task = {
+    k: mean_of_evals(d, names, "success_rate", LATE) for k, (d, names) in TRAINED_ON.items()
+}
+goals = {
+    k: np.array([evaluation_csv(d, "moving")[n]["mean_return"] for n in names])
+    for k, (d, names) in TRAINED_ON.items()
+}
+rewarded = {  # transitions with reward 1 that each run's replay buffer received in training
+    k: np.array([read_csv(d / n / "progress.csv")["episode_return"].sum() for n in names])
+    for k, (d, names) in TRAINED_ON.items()
+}
+fixed_minus_moving = {
+    "fixed task": difference_interval(fixed_task["fixed goals"], fixed_task["moving goal"]),
+    "moving task": difference_interval(goals["fixed goals"], goals["moving goal"]),
+}
+
+
+def interval_text(ci, digits=2):
+    mean, low, high = ci
+    return f"{sig(mean, digits)} [{sig(low, digits)}, {sig(high, digits)}]"
+
+
+print("per seed, then mean [95 % bootstrap interval over 5 seeds]")
+for k in TRAINED_ON:
+    print(f"trained on {k}:")
+    print(f"  fixed task, success at 15k-20k: {np.round(fixed_task[k], 3).tolist()}  "
+          f"{interval_text(bootstrap_interval(fixed_task[k]))}")  # fmt: skip
+    print(f"  moving task, goals in 1000 steps: {np.round(goals[k], 2).tolist()}  "
+          f"{interval_text(bootstrap_interval(goals[k]))}")  # fmt: skip
+    print(f"  rewarded transitions in training: {rewarded[k].astype(int).tolist()}")
+for task, ci in fixed_minus_moving.items():
+    print(f"fixed goals minus moving goal, {task}: {interval_text(ci)}")
+
+# %%
+fig, ax = plt.subplots(figsize=(7, 3.6))
+for i, (k, (d, names)) in enumerate(TRAINED_ON.items()):
+    for j, name in enumerate(names):
+        e = read_csv(d / name / "eval.csv")
+        ax.plot(e["step"], e["success_rate"], "o-", ms=3, color=f"C{i}", alpha=0.7,
+                label=f"trained on {k}" if j == 0 else None)  # fmt: skip
+ax.set(xlabel="environment step", ylabel="success rate, fixed task (20 episodes)",
+       title="PointMaze_UMaze-v3, no HER: one line per seed")  # fmt: skip
+ax.set_ylim(-0.05, 1.05)
+ax.grid(alpha=0.3)
+ax.legend(fontsize=8)
+plt.show()
+
+# %%
+# The two tasks agree until the first goal is reached: the moving sweep's final evaluation in
+# its own eval.csv equals its agents' success on the fixed task (evaluate_fixed.csv, the same
+# reset seeds), run for run.
+moving_on_fixed = evaluation_csv(MOVING_SWEEP, "fixed")
+for name in TRAINED_ON["moving goal"][1]:
+    last = read_csv(MOVING_SWEEP / name / "eval.csv")["success_rate"][-1]
+    assert moving_on_fixed[name]["success_rate"] == last
+# Live, on this machine, in one 1000-step episode of one agent on the moving task: the return
+# is the number of times the goal moved (exact here, whatever the CPU: both are counted in the
+# same rollout).
+agent, _ = load_agent(MOVING_SWEEP / TRAINED_ON["moving goal"][1][0])
+moving_env = make_env("PointMaze_UMaze-v3", continuing_task=True, reset_target=True,
+                      max_episode_steps=1000)  # fmt: skip
+bounds = ActionBounds.from_space(moving_env.action_space)
+obs, _ = moving_env.reset(seed=100_000)
+episode_return, goal_moves, done = 0.0, 0, False
+while not done:
+    next_obs, reward, terminated, truncated, _ = moving_env.step(
+        bounds.to_env(agent.act(obs, deterministic=True))
+    )
+    episode_return += reward
+    goal_moves += not np.array_equal(next_obs[6:8], obs[6:8])
+    obs, done = next_obs, terminated or truncated
+moving_env.close()
+assert episode_return == goal_moves
+# What the text below says of the shipped runs.
+assert all(len(names) == 5 for _, names in TRAINED_ON.values())  # "5 seeds"
+assert all(separates(ci) and ci[0] > 0 for ci in fixed_minus_moving.values())  # both separated
+assert fixed_task["moving goal"].max() > fixed_task["fixed goals"].min()  # seeds overlap
+assert goals["moving goal"].max() > goals["fixed goals"].min()  # seeds overlap
+assert rewarded["moving goal"].max() < 50 < 1000 < rewarded["fixed goals"].min()
+display(
+    Markdown(
+        "**Trained on the moving goal, the agents did worse on both tasks.** On the fixed task "
+        f"the fixed-goal agents' success at 15 000–20 000 steps is higher by "
+        f"{interval_text(fixed_minus_moving['fixed task'])}, and on the moving task itself they "
+        f"reach more goals in 1000 steps, by {interval_text(fixed_minus_moving['moving task'])} "
+        "(95 % bootstrap intervals of the difference of means over 5 seeds each). Both intervals "
+        "exclude 0, so at this budget five seeds separate the two ways of training; the seeds "
+        "overlap (the best moving-goal run beats the worst fixed-goal run on each score), so the "
+        "separation is one of means, not of every run. The likely reason is in the reward the "
+        "buffers received: the fixed-goal runs stored between "
+        f"{int(rewarded['fixed goals'].min())} and {int(rewarded['fixed goals'].max())} "
+        "transitions with reward 1, because each step at the goal pays; the moving-goal runs "
+        f"stored between {int(rewarded['moving goal'].min())} and "
+        f"{int(rewarded['moving goal'].max())}, one per goal reached. Without HER these are the "
+        "only transitions whose reward is not 0. That reading is consistent with the counts, not "
+        "tested by them: no shipped run changes the count alone (the moving goal with HER, which "
+        "relabels stored transitions with goals the ball did reach, would be one). Notebook 04 "
+        "trains on fixed goals, with HER, and tests on the moving goal afterwards (its section "
+        "6)."
+    )
+)
 
 # %% [markdown]
 # ## 5. HumanoidStandup: training returns against test returns
@@ -955,7 +1108,9 @@ assert len(robot_questions) == 3 and all(len(e.rubric) >= 4 for e in robot_quest
 #   where states look alike, the partition function that SAC never computes, the VAE trick, and
 #   the Beta policy (section 3).
 # * The course's maze keeps the environment's radius (0.45), its continuing task and per-step
-#   reward, and does not update during warm-up (section 4).
+#   reward, and does not update during warm-up (section 4). Trained on the moving goal without
+#   HER, 5 seeds did worse than 5 trained on fixed goals, on the fixed task and on the moving
+#   one (section 4.1).
 # * On the shipped HumanoidStandup run, training returns are noisier than test returns, as the
 #   run document found, but not higher (section 5). Its schedule, 50 environment steps then 50
 #   updates, trailed one update per step in 5 seeds × 20 000 steps, but the evidence is weak

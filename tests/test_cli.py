@@ -1,5 +1,6 @@
 """Command line: messages for bad input, evaluate's JSON line, the verb registry."""
 
+import csv
 import json
 
 import pytest
@@ -192,15 +193,11 @@ def test_sigint_then_resume_continues_exactly(tmp_path):
         assert rows(tmp_path / "a" / name) == rows(tmp_path / "b" / name)
 
 
-def test_critic_bias_writes_a_table_per_finished_run(tmp_path, capsys):
-    """`minisac critic-bias SWEEP`: one critic_bias.csv per finished run (a row per snapshot,
-    the numbers critic_bias_table computes, bit for bit on the same machine) and the command
-    with its commit and date in critic_bias.COMMAND.txt; an unfinished sweep is refused."""
-    from minisac.analysis import BIAS_COLUMNS, critic_bias_table
-    from minisac.runio import read_csv
-
+def finished_pendulum_sweep(tmp_path):
+    """A sweep folder with one finished 200-step Pendulum run, ``n_critics=2__seed=0``
+    (snapshots at 100 and 200 steps); returns the folder."""
     sweep = tmp_path / "sweep"
-    (sweep / "spec.toml").parent.mkdir()
+    sweep.mkdir()
     (sweep / "spec.toml").write_text('name = "s"\nenv = "Pendulum-v1"\nsteps = 200\n')
     sac = SACConfig(hidden=(16, 16), batch_size=16, learning_starts=100, buffer_size=1000)
     config = TrainConfig(
@@ -214,6 +211,17 @@ def test_critic_bias_writes_a_table_per_finished_run(tmp_path, capsys):
         progress_bar=False,
     )
     train(config)
+    return sweep
+
+
+def test_critic_bias_writes_a_table_per_finished_run(tmp_path, capsys):
+    """`minisac critic-bias SWEEP`: one critic_bias.csv per finished run (a row per snapshot,
+    the numbers critic_bias_table computes, bit for bit on the same machine) and the command
+    with its commit and date in critic_bias.COMMAND.txt; an unfinished sweep is refused."""
+    from minisac.analysis import BIAS_COLUMNS, critic_bias_table
+    from minisac.runio import read_csv
+
+    sweep = finished_pendulum_sweep(tmp_path)
     argv = ["critic-bias", str(sweep), "--steps", "100", "200", "--rollout-seeds", "3", "4"]
     assert main([*argv, "--start-steps", "20", "--horizon", "30"]) == 0
     table = read_csv(sweep / "n_critics=2__seed=0" / "critic_bias.csv")
@@ -236,5 +244,35 @@ def test_critic_bias_writes_a_table_per_finished_run(tmp_path, capsys):
             "30",
         ],
         capsys,
+    )
+    assert code == 2 and "no finished runs" in err
+
+
+def test_evaluate_sweep_writes_one_row_per_run_on_the_given_variant(tmp_path, capsys):
+    """`minisac evaluate-sweep SWEEP --name N --env-kwargs JSON`: evaluate_N.csv holds, per
+    finished run, what evaluate() gives with those env kwargs in place of the run's own (here
+    a lighter gravity, which changes the returns), and evaluate_N.COMMAND.txt the command; a
+    name that is not a plain word and an unfinished sweep are refused."""
+    from minisac.analysis import EVALUATION_COLUMNS
+    from minisac.train import evaluate
+
+    sweep = finished_pendulum_sweep(tmp_path)
+    run = sweep / "n_critics=2__seed=0"
+    argv = ["evaluate-sweep", str(sweep), "--episodes", "2", "--env-kwargs", '{"g": 2.0}']
+    assert main([*argv, "--name", "light"]) == 0
+    with (sweep / "evaluate_light.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == EVALUATION_COLUMNS and [r["run"] for r in rows] == [run.name]
+    light = evaluate(run, episodes=2, env_kwargs={"g": 2.0})
+    assert float(rows[0]["mean_return"]) == light["mean_return"]  # csv writes repr: exact
+    assert light["mean_return"] != evaluate(run, episodes=2)["mean_return"]  # not the run's env
+    command = (sweep / "evaluate_light.COMMAND.txt").read_text()
+    assert " git " in command and "python -m minisac evaluate-sweep" in command
+    code, err = run_cli([*argv, "--name", "../elsewhere"], capsys)
+    assert code == 2 and "letters, digits" in err
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "spec.toml").write_text('name = "e"\nsteps = 200\n')
+    code, err = run_cli(
+        ["evaluate-sweep", str(tmp_path / "empty"), *argv[2:], "--name", "x"], capsys
     )
     assert code == 2 and "no finished runs" in err

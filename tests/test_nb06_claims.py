@@ -31,7 +31,7 @@ NAMES = ["pendulum_alpha", "pendulum_critics", "pendulum_tau", "pendulum_target_
 @pytest.mark.parametrize("sweep", NAMES)
 def test_every_planned_run_finished(sweep):
     spec = tomllib.loads((SWEEPS / sweep / "spec.toml").read_text())
-    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec["grid"].values())
+    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec.get("grid", {}).values())
     folders = sorted(p.name for p in (SWEEPS / sweep).iterdir() if p.is_dir())
     assert finished_runs(SWEEPS / sweep) == folders and len(folders) == planned
 
@@ -88,6 +88,7 @@ FIVE_SEED = {
     "hopper_critics": ("Hopper-v5", 20000, 5000, 5),
     "hopper_tau": ("Hopper-v5", 20000, 5000, 5),
     "pointmaze_tau": ("PointMaze_UMaze-v3", 20000, 1000, 20),
+    "pointmaze_moving_target": ("PointMaze_UMaze-v3", 20000, 1000, 20),  # notebook 09, 4.1
 }
 
 
@@ -100,7 +101,7 @@ def test_five_seed_sweeps_finished_with_the_stated_settings(sweep):
     spec = tomllib.loads((SWEEPS / sweep / "spec.toml").read_text())
     assert spec == tomllib.loads((SWEEPS.parent.parent / "sweeps" / f"{sweep}.toml").read_text())
     assert spec["seeds"] == [0, 1, 2, 3, 4]
-    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec["grid"].values())
+    planned = len(spec["seeds"]) * math.prod(len(v) for v in spec.get("grid", {}).values())
     folders = sorted(p.name for p in (SWEEPS / sweep).iterdir() if p.is_dir())
     assert finished_runs(SWEEPS / sweep) == folders and len(folders) == planned
     for run in folders:
