@@ -29,21 +29,21 @@
 #
 # **Second, where each ingredient should matter, with 5 seeds per setting and a confidence
 # interval on every comparison it draws a conclusion from**: entropy and exploration on the sparse-reward PointMaze of
-# notebook 04, without HER (section 1.6); the target network and clipped double-Q on
+# notebook 04, without HER (sections 1.6 and 1.7); the target network and clipped double-Q on
 # `Hopper-v5`, a MuJoCo locomotion task whose critics must generalise over an 11-dimensional
-# state (sections 2.1 and 3.1). These runs are short (20 000 steps), so they answer "does the
+# state (sections 2.1 and 3.1), and again on the maze (sections 2.2 and 3.2). These runs are short (20 000 steps), so they answer "does the
 # ingredient make a difference that five seeds can see early in training?", not "how well does
 # SAC do in the end?".
 #
 # 1. **Entropy regularisation**: fixed temperatures $\alpha \in \{0, 0.05, 0.2, 1\}$ against the
 #    automatic one; how $\alpha$ and the policy's entropy move; the target entropy; what the
 #    entropy bonus does to exploration, to the return and to robustness; then $\alpha = 0$
-#    against the automatic temperature on the maze;
+#    against the automatic temperature, and three target entropies, on the maze;
 # 2. **target networks**: $\tau = 1$ (none), $0.005$ (SAC's default) and $0.0005$; then $\tau = 1$
 #    against $0.005$ on Hopper and on the sparse maze;
 # 3. **Q-function stability**: one critic against clipped double-Q, measured the honest way:
-#    the critic's $Q(s,a)$ against Monte-Carlo soft returns of the same policy, on Pendulum and
-#    on Hopper;
+#    the critic's $Q(s,a)$ against Monte-Carlo soft returns of the same policy, on Pendulum, on
+#    Hopper, and on the maze over training, with the critic's loss;
 # 4. **seeds as a batch dimension**: a population of ten runs trained live, in one process;
 # 5. a short quiz.
 #
@@ -54,9 +54,9 @@
 # `seed_band` the error bars, all with this one rule. Three seeds is few: read a band as "how
 # much the seeds disagree", not as a confidence interval.
 #
-# **Intervals** (sections 1.6, 2.1 and 3.1, and section 2.2). Each run is summarised by one
-# number: its mean over its last three evaluations, or its critic's mean bias at a snapshot. A
-# setting's interval
+# **Intervals** (sections 1.6 and 1.7, sections 2.1 and 2.2, sections 3.1 and 3.2). Each run is
+# summarised by one number: its mean over its last three evaluations, or its critic's mean bias
+# at a snapshot. A setting's interval
 # is the 95 % percentile bootstrap of the mean over its 5 seeds
 # (`minisac.analysis.bootstrap_interval`, 20 000 resamples, seeded; the method of rliable,
 # Agarwal et al. 2021, which the tests check it against), and a difference between two settings
@@ -67,8 +67,8 @@
 # wide: a separation that only just excludes 0 is weak evidence. Two more caveats. Runs with the
 # same seed share their random warm-up (their first evaluations are identical), so the settings
 # are paired; resampling them independently ignores the pairing, which widens the interval of a
-# difference when paired runs are positively correlated. And about a dozen intervals are
-# reported: at 95 % each, one of them may exclude 0 by chance.
+# difference when paired runs are positively correlated. And many intervals are reported, a
+# few per section: at 95 % each, about one in twenty may exclude 0 by chance.
 #
 # **Numbers in the text.** Where a paragraph quotes a number, a code cell computes it from the
 # shipped runs (or from a rollout of their saved agents) and writes the paragraph, with an
@@ -845,6 +845,85 @@ display(
 )
 
 # %% [markdown]
+# ### 1.7 The target entropy on the maze
+#
+# Section 1.3 asked what the target entropy $\bar{\mathcal H}$ does on Pendulum, where three
+# seeds could not tell. Here the question is asked where exploration decides. The sweep
+# `pointmaze_target_entropy` trains section 1.6's maze agent (automatic temperature, no HER,
+# 5 seeds, 20 000 steps) with $\bar{\mathcal H} = 0$ (a more random policy) and
+# $\bar{\mathcal H} = -4$ (a more deterministic one). The default
+# $-\dim\mathcal A = -2$ is section 1.6's automatic runs, with the same settings. The score is
+# section 1.6's.
+
+# %%
+PE = SWEEPS / "pointmaze_target_entropy"
+pe_spec = print_spec(PE)
+assert pe_spec["base"] == pm_spec["base"] and pe_spec["grid"] == {"target_entropy": [0.0, -4.0]}
+MAZE_TARGETS = {  # target entropy -> (sweep folder, run names); -2 = -dim(A), section 1.6's runs
+    0.0: (PE, select_runs(finished_runs(PE), target_entropy=0.0)),
+    -2.0: (PM, pm_runs["auto"]),
+    -4.0: (PE, select_runs(finished_runs(PE), target_entropy=-4.0)),
+}
+assert all(len(names) == 5 for _, names in MAZE_TARGETS.values())  # "5 seeds"
+me_score = {t: mean_of_evals(d, n, "success_rate", PM_LAST) for t, (d, n) in MAZE_TARGETS.items()}
+me_ci = {t: bootstrap_interval(v) for t, v in me_score.items()}
+me_diff = {t: difference_interval(me_score[t], me_score[-2.0]) for t in (0.0, -4.0)}
+me_entropy = {  # per seed: the entropy estimate over the last 10 training episodes
+    t: np.nanmean(stack_runs(d, n, "entropy")[1][:, -10:], axis=1)
+    for t, (d, n) in MAZE_TARGETS.items()
+}
+me_alpha = {t: stack_runs(d, n, "alpha")[1][:, -1] for t, (d, n) in MAZE_TARGETS.items()}
+fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+for k, (t, (d, names)) in enumerate(MAZE_TARGETS.items()):
+    label = f"target {t:g}"
+    plot_band(ax[0], *stack_runs(d, names, "success_rate", file="eval.csv"), label, color=f"C{k}")
+    plot_band(ax[1], *stack_runs(d, names, "alpha"), label, color=f"C{k}")
+    plot_band(ax[2], *stack_runs(d, names, "entropy"), label, color=f"C{k}")
+    ax[2].axhline(t, color=f"C{k}", ls=":", lw=1)
+ax[0].set(ylabel="success rate (20 deterministic episodes)", title="PointMaze, no HER: success")
+ax[1].set(yscale="log", ylabel="α", title="PointMaze: α (automatic)")
+ax[2].set(ylabel="entropy estimate (nats)", title="PointMaze: entropy (dotted: targets)")
+for a in ax:
+    a.set_xlabel("environment step")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=7)
+plt.show()
+print("target   success at 15k-20k: per seed, mean [95 % interval]     final α    last entropy")
+for t in MAZE_TARGETS:
+    print(f"{t:6.1f}   {np.round(me_score[t], 3).tolist()}  {with_interval(me_ci[t])}   "
+          f"{shown(me_alpha[t].mean(), 2):>7}   {shown(me_entropy[t].mean(), 2):>6}")  # fmt: skip
+for t, d in me_diff.items():
+    print(f"  target {t:g} minus target -2: {with_interval(d)}")
+
+# %%
+te_order = sorted(MAZE_TARGETS)  # -4, -2, 0
+assert not any(separates(d) for d in me_diff.values())  # "inconclusive", both
+assert not separates(difference_interval(me_score[0.0], me_score[-4.0]))  # and 0 against -4
+for low, high in zip(te_order, te_order[1:]):  # "every seed in order", entropy and alpha
+    assert me_entropy[low].max() < me_entropy[high].min()
+    assert me_alpha[low].max() < me_alpha[high].min()
+assert np.abs(me_entropy[0.0]).max() < 0.1 and me_entropy[-4.0].max() > -3.5  # reached / not
+display(
+    Markdown(
+        "**The target sets the entropy; five seeds cannot see it in the success rate.** At the "
+        "end of training every seed is in the order of its target, both in its entropy "
+        "estimate (last 10 training episodes: target 0 "
+        f"{shown(me_entropy[0.0].mean(), 2)}, target −2 {shown(me_entropy[-2.0].mean(), 2)}, "
+        f"target −4 {shown(me_entropy[-4.0].mean(), 2)} nats, the last one short of its target "
+        "after 20 000 steps) and in its α (the lower the target, the lower α, every seed). "
+        "The success rates at 15 000–20 000 steps: "
+        + ", ".join(f"target {shown(t)} {with_interval(me_ci[t])}" for t in MAZE_TARGETS)
+        + ". Target 0 minus the default: "
+        f"{with_interval(me_diff[0.0])}; target −4 minus the default: "
+        f"{with_interval(me_diff[-4.0])}. Both intervals include 0, and so does 0 against −4: "
+        "**inconclusive**. Section 1.6 separated α = 0 from the automatic temperature on the "
+        "same maze; within targets from 0 to −4, these runs cannot tell whether the exact level "
+        "matters at this budget. That is not evidence that it does not: with five seeds, a "
+        "difference smaller than these intervals' half-widths could easily go unseen."
+    )
+)
+
+# %% [markdown]
 # ## 2. Target networks
 #
 # The critic is trained towards $y = r + \gamma\,[\min_i \bar Q_i(s', a') - \alpha\log\pi(a'\mid
@@ -1432,6 +1511,140 @@ display(
         f"every baseline seed (lowest {shown(tau_bias[:, 1].min(), 2)} against highest "
         f"{shown(hop_twin[:, 1].max(), 2)}). The returns of section 2.1 stayed low while the "
         "critic was this far off; whether the one caused the other, these runs cannot say."
+    )
+)
+
+# %% [markdown]
+# ### 3.2 The critic during training, on the maze
+#
+# The maze document asks how stable the critic is during training. The sweep
+# `pointmaze_critics` trains section 1.6's maze agent with two critics (clipped double-Q,
+# SAC's default) and with one, 5 seeds each, and keeps the networks every 2500 steps. Two views
+# of each critic over training:
+#
+# * **its loss**: progress.csv's `q_loss`, the halved squared soft Bellman error on the batch,
+#   averaged over each training episode's updates. `minisac.losses.critic_loss` *sums* it over
+#   the critics, so it is divided here by the number of critics, to compare one critic's error
+#   with one critic's;
+# * **its Q against the Monte-Carlo soft return** at every snapshot, by
+#   `python -m minisac critic-bias` with section 2.2's settings (8 rollouts of the stochastic
+#   policy, 1000 test points each, 500 steps summed after each point).
+#
+# The two-critic half repeats section 2.2's τ = 0.005 runs with more snapshots; a snapshot draws
+# no random number, so the two must be the same runs, and the cell below checks that they are.
+
+# %%
+PC = SWEEPS / "pointmaze_critics"
+pc_spec = print_spec(PC)
+print("critic_bias.COMMAND.txt:", (PC / "critic_bias.COMMAND.txt").read_text().strip())
+pc_base = {k: v for k, v in pc_spec["base"].items() if k != "snapshot_every"}
+assert pc_base == {k: v for k, v in pm_spec["base"].items() if k != "snapshot_every"}
+assert pc_spec["base"]["snapshot_every"] == 2500 and pc_spec["grid"] == {"n_critics": [2, 1]}
+MAZE_CRITICS = {  # label -> run names
+    "two critics": select_runs(finished_runs(PC), n_critics=2),
+    "one critic": select_runs(finished_runs(PC), n_critics=1),
+}
+assert all(len(names) == 5 for names in MAZE_CRITICS.values())  # "5 seeds each"
+for twin_run, tau_run in zip(MAZE_CRITICS["two critics"], MAZE_TAU["τ = 0.005"], strict=True):
+    a, b = (read_csv(d / n / "progress.csv") for d, n in ((PC, twin_run), (PT, tau_run)))
+    assert all(np.array_equal(a[c], b[c], equal_nan=True) for c in a if c != "time_s")
+N_CRITICS = {"two critics": 2, "one critic": 1}
+pc_tables = {
+    k: [read_csv(PC / n / "critic_bias.csv") for n in names] for k, names in MAZE_CRITICS.items()
+}
+PC_STEPS = tuple(int(s) for s in pc_tables["two critics"][0]["step"])
+assert all(tuple(t["step"].astype(int)) == PC_STEPS for ts in pc_tables.values() for t in ts)
+pc_bias = {k: np.stack([t["bias_min"] for t in ts]) for k, ts in pc_tables.items()}  # (5, 8)
+pc_mc = {k: np.stack([t["mean_mc"] for t in ts]) for k, ts in pc_tables.items()}  # (5, 8)
+pc_loss = {  # (steps, (5, episodes)): one critic's loss per training episode
+    k: (lambda steps, v: (steps, v / N_CRITICS[k]))(*stack_runs(PC, names, "q_loss"))
+    for k, names in MAZE_CRITICS.items()
+}
+pc_score = {k: mean_of_evals(PC, n, "success_rate", PM_LAST) for k, n in MAZE_CRITICS.items()}
+pc_bias_diff = [  # one critic minus two, at each snapshot
+    difference_interval(pc_bias["one critic"][:, j], pc_bias["two critics"][:, j])
+    for j in range(len(PC_STEPS))
+]
+pc_score_diff = difference_interval(pc_score["two critics"], pc_score["one critic"])
+fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+for k, names in MAZE_CRITICS.items():
+    plot_band(ax[0], *pc_loss[k], k)
+    plot_band(ax[1], np.array(PC_STEPS), pc_bias[k], k)
+    plot_band(ax[2], *stack_runs(PC, names, "success_rate", file="eval.csv"), k)
+ax[0].set(yscale="log", ylabel="½ (Q − y)² per critic, batch mean", title="The critic's loss")
+ax[1].axhline(0, color="gray", lw=0.8)
+ax[1].set(ylabel="mean of Q(s,a) − G per seed", title="Q against Monte-Carlo soft returns")
+ax[2].set(ylabel="success rate (20 episodes)", title="PointMaze, no HER: success")
+for a in ax:
+    a.set_xlabel("environment step")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=8)
+plt.show()
+print("mean of Q(s,a) - G: one critic minus two, per snapshot [95 % interval]")
+for s, d in zip(PC_STEPS, pc_bias_diff, strict=True):
+    print(f"  step {s:>5}: two {shown(pc_bias['two critics'][:, PC_STEPS.index(s)].mean(), 2):>6}, "
+          f"one {shown(pc_bias['one critic'][:, PC_STEPS.index(s)].mean(), 2):>6}, "
+          f"difference {with_interval(d)}")  # fmt: skip
+print(f"success at 15k-20k, two critics minus one: {with_interval(pc_score_diff)}")
+
+# %%
+j20, j15 = PC_STEPS.index(20000), PC_STEPS.index(15000)
+pc_tail = max(t["tail_bound"].max() for ts in pc_tables.values() for t in ts)
+per_critic_max = {k: np.nanmax(loss) for k, (_, loss) in pc_loss.items()}
+late_separated = [s for s, d in zip(PC_STEPS, pc_bias_diff, strict=True) if separates(d)]
+assert pc_tail < 3  # "under 3"
+assert late_separated == [15000, 17500, 20000] and all(pc_bias_diff[j][0] > 0 for j in (j15, j20))
+assert pc_bias["one critic"][:, j20].min() > 0 > pc_bias["two critics"][:, j20].max()
+assert pc_bias["one critic"][:, j20].min() > pc_bias["two critics"][:, j20].max()  # 1/252
+assert (pc_bias["one critic"][:, 0].max() < -70) and (pc_bias["two critics"][:, 0].max() < -70)
+pc_q0 = [t["mean_q_min"][0] for ts in pc_tables.values() for t in ts]  # Q at 2500 steps
+assert max(pc_q0) < 0.15 * min(t["mean_mc"][0] for ts in pc_tables.values() for t in ts)
+assert max(per_critic_max.values()) < 0.2  # "below 0.2"
+late_loss = {k: np.nanmean(loss[:, -10:]) for k, (_, loss) in pc_loss.items()}
+assert 2 / 3 < late_loss["one critic"] / late_loss["two critics"] < 3 / 2  # "the same size"
+assert all(np.abs(v[:, PC_STEPS.index(7500)]).max() < 15 for v in pc_bias.values())  # "closed"
+assert not separates(pc_score_diff)  # the success rate: inconclusive
+display(
+    Markdown(
+        "**The loss did not show what the Monte-Carlo returns show.** Per critic, the loss "
+        "stayed small in both settings throughout (every training episode's mean below 0.2) and "
+        "was of the same size in both (last 10 training episodes: "
+        f"{shown(late_loss['two critics'], 2)} with two critics, "
+        f"{shown(late_loss['one critic'], 2)} with one): by its loss, neither critic was "
+        "unstable, and the two could not be told apart. "
+        "Against the Monte-Carlo soft returns (every test point has 500 further steps, so the "
+        "tail left out is under 3), both started far too low: at 2500 steps every critic "
+        "was more than 70 below, as a critic that starts near 0 is while the early policy's "
+        "soft returns, entropy bonus included, are large. By 7500 steps every critic was within "
+        "15 of them. Then the two settings parted. "
+        + verdict(
+            pc_bias_diff[j15],
+            "One critic minus two at 15 000 steps",
+            "the single critic's bias",
+            "the twin minimum's",
+        )  # fmt: skip
+        + " "
+        + verdict(
+            pc_bias_diff[j20], "At 20 000 steps", "the single critic's bias", "the twin minimum's"
+        )  # fmt: skip
+        + " At 20 000 steps every single critic **over**estimates its policy's soft return "
+        f"(from {shown(pc_bias['one critic'][:, j20].min(), 2)} to "
+        f"{shown(pc_bias['one critic'][:, j20].max(), 2)}) and every twin minimum "
+        f"**under**estimates it (from {shown(pc_bias['two critics'][:, j20].min(), 2)} to "
+        f"{shown(pc_bias['two critics'][:, j20].max(), 2)}); if the number of critics made no "
+        "difference, every one-critic seed would land above every two-critic seed with "
+        "probability 1/252. That is section 3.1's finding on Hopper again, on the maze, and "
+        "notebook 03's mechanism: the maximum the actor climbs pushes a lone critic up, and the "
+        "minimum of two pushes it down, here past the truth. "
+        + verdict(
+            pc_score_diff,
+            "The success rate at 15 000–20 000 steps (two minus one)",
+            "two critics",
+            "one",
+        )  # fmt: skip
+        + " So in these 20 000 steps the bias has not yet cost the single critic's policy "
+        "anything five seeds can see. Which steps separate was read off these runs afterwards, "
+        "not fixed in advance, and eight snapshots give eight intervals."
     )
 )
 

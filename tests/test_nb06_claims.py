@@ -89,6 +89,8 @@ FIVE_SEED = {
     "hopper_tau": ("Hopper-v5", 20000, 5000, 5),
     "pointmaze_tau": ("PointMaze_UMaze-v3", 20000, 1000, 20),
     "pointmaze_moving_target": ("PointMaze_UMaze-v3", 20000, 1000, 20),  # notebook 09, 4.1
+    "pointmaze_target_entropy": ("PointMaze_UMaze-v3", 20000, 1000, 20),
+    "pointmaze_critics": ("PointMaze_UMaze-v3", 20000, 1000, 20),
 }
 
 
@@ -155,6 +157,33 @@ def test_section_1_6_entropy_bonus_separates_on_the_sparse_maze():
     assert entropy[0.0].max() < entropy["auto"].min()
 
 
+def test_section_1_7_target_entropy_on_the_maze_sets_entropy_but_success_cannot_tell():
+    """Targets 0, -2 (section 1.6's automatic runs) and -4: every seed's final alpha and late
+    entropy are in the order of its target; no two targets' success rates at 15k-20k are
+    separated."""
+    from minisac.analysis import difference_interval, separates
+
+    te = finished_runs(SWEEPS / "pointmaze_target_entropy")
+    runs = {
+        0.0: ("pointmaze_target_entropy", select_runs(te, target_entropy=0.0)),
+        -2.0: (
+            "pointmaze_alpha",
+            select_runs(finished_runs(SWEEPS / "pointmaze_alpha"), alpha="auto"),
+        ),
+        -4.0: ("pointmaze_target_entropy", select_runs(te, target_entropy=-4.0)),
+    }
+    score = {t: _last_evals(s, n, "success_rate") for t, (s, n) in runs.items()}
+    for a, b in ((0.0, -2.0), (-4.0, -2.0), (0.0, -4.0)):
+        assert not separates(difference_interval(score[a], score[b]))
+    alpha = {t: stack_runs(SWEEPS / s, n, "alpha")[1][:, -1] for t, (s, n) in runs.items()}
+    entropy = {
+        t: np.nanmean(stack_runs(SWEEPS / s, n, "entropy")[1][:, -10:], axis=1)
+        for t, (s, n) in runs.items()
+    }
+    for low, high in ((-4.0, -2.0), (-2.0, 0.0)):
+        assert alpha[low].max() < alpha[high].min() and entropy[low].max() < entropy[high].min()
+
+
 def test_section_2_2_the_target_network_separates_on_the_sparse_maze():
     """tau = 0.005 succeeds more often than tau = 1 at steps 15k-20k (the difference's interval
     excludes 0), every tau = 1 seed below every tau = 0.005 seed; at 10k four tau = 1 critics
@@ -194,6 +223,41 @@ def test_section_2_2_baseline_is_bit_identical_to_section_1_6s_automatic_runs():
         )
     ]
     assert machines == ["avx2", "avx512"]
+
+
+def test_section_3_2_on_the_maze_one_critic_ends_above_two_and_the_loss_cannot_tell():
+    """pointmaze_critics: the two-critic runs are pointmaze_tau's tau = 0.005 runs (every
+    progress.csv column but the time); critic_bias.csv has the 8 snapshots; one critic's bias
+    minus two's is separated (positive) at 15k, 17.5k and 20k only; at 20k every single critic
+    is above 0 and every twin minimum below; per critic the loss stays below 0.2 in every
+    episode; the success rate does not separate the two."""
+    from minisac.analysis import difference_interval, separates
+
+    names = finished_runs(SWEEPS / "pointmaze_critics")
+    twin, single = (select_runs(names, n_critics=k) for k in (2, 1))
+    for seed, run in enumerate(twin):
+        a = read_csv(SWEEPS / "pointmaze_critics" / run / "progress.csv")
+        b = read_csv(SWEEPS / "pointmaze_tau" / f"tau=0.005__seed={seed}" / "progress.csv")
+        for column in a:
+            if column != "time_s":
+                np.testing.assert_array_equal(a[column], b[column], err_msg=column)
+    steps = list(range(2500, 20001, 2500))
+    for run in names:
+        table = read_csv(SWEEPS / "pointmaze_critics" / run / "critic_bias.csv")
+        assert table["step"].astype(int).tolist() == steps and (table["points"] > 0).all()
+    b_twin, b_single = _bias("pointmaze_critics", twin), _bias("pointmaze_critics", single)
+    separated = [
+        s
+        for j, s in enumerate(steps)
+        if separates(d := difference_interval(b_single[:, j], b_twin[:, j])) and d[0] > 0
+    ]
+    assert separated == [15000, 17500, 20000]
+    assert b_single[:, -1].min() > 0 > b_twin[:, -1].max()
+    for k, runs in ((2, twin), (1, single)):
+        loss = stack_runs(SWEEPS / "pointmaze_critics", runs, "q_loss")[1] / k
+        assert np.nanmax(loss) < 0.2
+    success = [_last_evals("pointmaze_critics", n, "success_rate") for n in (twin, single)]
+    assert not separates(difference_interval(*success))
 
 
 def test_section_3_1_single_critic_overestimates_and_the_return_cannot_tell():
