@@ -1,6 +1,6 @@
-"""Wall clock of whole grids three ways: minisac populations, minisac single runs, SB3 (a benchmark).
+"""Wall clock of whole grids: minisac populations, minisac single runs, SB3 two ways (a benchmark).
 
-The grids (``GRIDS``), each 5 seeds, one torch thread per process, ``--workers`` processes:
+The grids (``GRIDS``), each 5 seeds, one torch thread per run (but see ``sb3_one_process``):
 
 * ``pendulum``: Pendulum-v1, 64×64 networks, ``--steps`` steps (8000), α ∈ {auto, 0.05, 0.2}
   (15 runs), evaluations of 5 episodes every 1000 steps;
@@ -16,12 +16,15 @@ from start to exit (start-up, imports and evaluations included on every side):
 * ``sb3``: ``python bench/sb3_train.py --spec SPEC --workers W``: SB3 2.9's SAC on the same
   spec's runs, arranged as ``singles`` (W worker processes, one run each at a time), with each
   run's settings taken from its minisac config and the same evaluations (count, episodes,
-  seeds, fresh env) written to eval.csv: evaluation cost is matched, not excluded.
+  seeds, fresh env) written to eval.csv: evaluation cost is matched, not excluded;
+* ``sb3_one_process``: the same SB3 runs one at a time in one worker process with W torch
+  threads (``--workers 1`` and ``threads = W`` in the spec), SB3's other way to use W cores.
+  The lower of the two SB3 medians is "SB3's best arrangement".
 
-The arrangements rotate across ``--repeats`` rounds (round r starts at arrangement r mod 3),
+The arrangements rotate across ``--repeats`` rounds (round r starts at the r-th arrangement),
 so that load from elsewhere hits each alike. Reported: each timing with the load average
 before and after it, each arrangement's median [min, max], the ratios of medians (sb3 and
-singles over population, sb3 over singles), the machine, the command, the git commit and the
+singles over population, sb3 over singles, SB3's best over population), the machine, the command, the git commit and the
 date. Every run's eval.csv must reach the grid's steps, else the timing is marked failed. A
 process that runs past ``--timeout`` is killed with its whole process group (its sweep
 workers included) and marked timed out. SB3 must be importable by ``--sb3-python`` (default:
@@ -45,7 +48,8 @@ import time
 from pathlib import Path
 
 BENCH = Path(__file__).resolve().parent
-ARRANGEMENTS = ("population", "singles", "sb3")
+ARRANGEMENTS = ("population", "singles", "sb3", "sb3_one_process")
+SB3_ARRANGEMENTS = ("sb3", "sb3_one_process")
 
 GRIDS = {
     "pendulum": """name = "bench_pendulum_grid"
@@ -56,6 +60,7 @@ out = "{out}"
 
 [base]
 hidden = [64, 64]
+threads = {threads}
 learning_starts = 1000
 eval_every = 1000
 eval_episodes = 5
@@ -72,6 +77,7 @@ out = "{out}"
 
 [base]
 hidden = [128, 128]
+threads = {threads}
 learning_starts = 1000
 eval_every = 0
 eval_episodes = 5
@@ -85,7 +91,8 @@ alpha = ["auto", 0.0]
 
 def arrangement_command(arrangement: str, spec: Path, workers: int, sb3_python: str) -> list:
     """The command line that runs every run of ``spec`` in the given arrangement."""
-    if arrangement == "sb3":
+    if arrangement in SB3_ARRANGEMENTS:
+        workers = 1 if arrangement == "sb3_one_process" else workers
         return [sb3_python, str(BENCH / "sb3_train.py"), "--spec", str(spec), "--workers", str(workers)]  # fmt: skip
     population = "on" if arrangement == "population" else "off"
     return [sys.executable, "-m", "minisac", "sweep", str(spec), "--workers", str(workers), "--population", population]  # fmt: skip
@@ -136,13 +143,20 @@ def last_returns(spec: Path) -> dict[str, float] | None:
     return {name: float(t["mean_return"][-1]) for name, t in tables.items()}
 
 
+def threads_per_run(arrangement: str, workers: int) -> int:
+    """Torch threads of each run: one, but ``workers`` for the one run at a time of
+    ``sb3_one_process``, so that every arrangement has the same cores."""
+    return workers if arrangement == "sb3_one_process" else 1
+
+
 def time_arrangement(arrangement: str, grid: str, steps: int, args, root: Path) -> dict:
     """One timing: the arrangement's process on a fresh copy of ``grid``'s spec."""
     folder = Path(tempfile.mkdtemp(prefix=f"{grid}_{arrangement}_", dir=root))
     spec = folder / "spec.toml"
-    spec.write_text(GRIDS[grid].format(steps=steps, out=folder / "out"))
+    threads = threads_per_run(arrangement, args.workers)
+    spec.write_text(GRIDS[grid].format(steps=steps, out=folder / "out", threads=threads))
     command = arrangement_command(arrangement, spec, args.workers, args.sb3_python)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MUJOCO_GL": "egl"}
     load_before = os.getloadavg()
     start = time.perf_counter()
     outcome = run_killing_group_on_timeout(command, args.timeout, env)
@@ -161,9 +175,10 @@ def time_arrangement(arrangement: str, grid: str, steps: int, args, root: Path) 
 
 
 def summarise(timings: list[dict]) -> dict:
-    """Per arrangement: median [min, max] of the successful timings; the ratios of medians."""
+    """Per arrangement timed: median [min, max] of the successful timings; the ratios of
+    medians, SB3's best arrangement (the lower of its medians) among them."""
     summary = {}
-    for arrangement in ARRANGEMENTS:
+    for arrangement in [a for a in ARRANGEMENTS if any(t["arrangement"] == a for t in timings)]:
         seconds = [t["seconds"] for t in timings if t["arrangement"] == arrangement]
         good = [t["seconds"] for t in timings if t["arrangement"] == arrangement and t["outcome"] == "ok"]  # fmt: skip
         summary[arrangement] = {
@@ -173,7 +188,9 @@ def summarise(timings: list[dict]) -> dict:
             "all_s": seconds,
             "n_ok": len(good),
         }
-    medians = {a: summary[a]["median_s"] for a in ARRANGEMENTS}
+    medians = {a: summary.get(a, {}).get("median_s") for a in ARRANGEMENTS}
+    sb3_medians = [medians[a] for a in SB3_ARRANGEMENTS if medians[a]]
+    medians["sb3_best"] = min(sb3_medians) if sb3_medians else None
 
     def ratio(slow: str, fast: str) -> float | None:
         return medians[slow] / medians[fast] if medians[slow] and medians[fast] else None
@@ -183,12 +200,33 @@ def summarise(timings: list[dict]) -> dict:
         "singles_over_population": ratio("singles", "population"),
         "sb3_over_singles": ratio("sb3", "singles"),
     }
+    if medians["sb3_one_process"]:
+        summary["ratios_of_medians"] |= {
+            "sb3_one_process_over_sb3": ratio("sb3_one_process", "sb3"),
+            "sb3_best_over_population": ratio("sb3_best", "population"),
+        }
     return summary
 
 
+COLUMNS = {
+    "population": "minisac populations, s",
+    "singles": "minisac single runs, s",
+    "sb3": "SB3 single runs, s",
+    "sb3_one_process": "SB3 one run at a time, 2 threads, s",
+}
+RATIO_COLUMNS = {
+    "sb3_over_population": "SB3 / populations",
+    "singles_over_population": "singles / populations",
+    "sb3_over_singles": "SB3 / singles",
+    "sb3_one_process_over_sb3": "SB3 one at a time / SB3 2 at a time",
+    "sb3_best_over_population": "SB3's best / populations",
+}
+
+
 def markdown_table(record: dict) -> str:
-    """The docs/benchmarks.md table of a record: per grid, each arrangement's median [min, max]
-    seconds and the ratios of medians (tests/test_population_grid.py checks the docs' copy)."""
+    """The docs/benchmarks.md table of a record: per grid, each timed arrangement's median
+    [min, max] seconds and the ratios of medians (tests/test_population_grid.py checks the
+    docs' copy). A record made before ``sb3_one_process`` existed keeps its three columns."""
 
     def seconds(cell: dict) -> str:
         if cell["median_s"] is None:
@@ -198,16 +236,15 @@ def markdown_table(record: dict) -> str:
     def ratio(value: float | None) -> str:
         return "–" if value is None else f"{value:.2f}×"
 
-    lines = [
-        "| grid | runs × steps | minisac populations, s | minisac single runs, s | SB3 single runs, s "
-        "| SB3 / populations | singles / populations | SB3 / singles |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    timed = [a for a in ARRANGEMENTS if a in record["settings"]["arrangements"]]
+    ratios = [k for k in RATIO_COLUMNS if k in next(iter(record["grids"].values()))["summary"]["ratios_of_medians"]]  # fmt: skip
+    header = ["grid", "runs × steps", *(COLUMNS[a] for a in timed), *(RATIO_COLUMNS[k] for k in ratios)]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for grid, result in record["grids"].items():
-        summary, ratios = result["summary"], result["summary"]["ratios_of_medians"]
+        summary = result["summary"]
         runs = {"pendulum": 15, "umaze": 10}[grid]
-        cells = [seconds(summary[a]) for a in ARRANGEMENTS]
-        cells += [ratio(ratios[k]) for k in ("sb3_over_population", "singles_over_population", "sb3_over_singles")]  # fmt: skip
+        cells = [seconds(summary[a]) for a in timed]
+        cells += [ratio(summary["ratios_of_medians"][k]) for k in ratios]
         lines.append(f"| {grid} | {runs} × {result['steps']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -67,9 +67,10 @@ def test_settings_sb3_cannot_take_are_refused(sb3_train, sac):
 @pytest.mark.parametrize("name", ["pendulum", "umaze"])
 def test_each_grid_is_a_valid_five_seed_spec(grid, tmp_path, name):
     spec = tmp_path / "spec.toml"
-    spec.write_text(grid.GRIDS[name].format(steps=1100, out=tmp_path / "out"))
+    spec.write_text(grid.GRIDS[name].format(steps=1100, out=tmp_path / "out", threads=2))
     sweep = load_spec(spec)
     assert sweep.seeds == [0, 1, 2, 3, 4] and sweep.steps == 1100
+    assert {plan.config.torch_threads for plan in sweep.runs} == {2}
     assert len(sweep.runs) == {"pendulum": 15, "umaze": 10}[name]
     assert grid.last_returns(spec) is None  # nothing ran yet
     for k, plan in enumerate(sweep.runs):  # every run's eval.csv reaching the steps, but one
@@ -85,10 +86,13 @@ def test_each_grid_is_a_valid_five_seed_spec(grid, tmp_path, name):
 
 def test_the_arrangements_run_the_sweep_and_sb3_commands(grid):
     spec = Path("s.toml")
-    on, off, sb3 = (grid.arrangement_command(a, spec, 2, "py") for a in grid.ARRANGEMENTS)
+    on, off, sb3, serial = (grid.arrangement_command(a, spec, 2, "py") for a in grid.ARRANGEMENTS)
     assert on[-4:] == ["--workers", "2", "--population", "on"] and "sweep" in on
     assert off[-1] == "off"
     assert sb3[0] == "py" and sb3[1].endswith("sb3_train.py") and sb3[-2:] == ["--workers", "2"]
+    assert serial[:-1] == sb3[:-1] and serial[-1] == "1"  # one run at a time ...
+    threads = {a: grid.threads_per_run(a, 2) for a in grid.ARRANGEMENTS}
+    assert threads == {"population": 1, "singles": 1, "sb3": 1, "sb3_one_process": 2}  # ... on 2
 
 
 def test_killing_the_group_kills_the_grandchildren(grid, tmp_path):
@@ -148,6 +152,13 @@ def test_summary_takes_medians_of_successful_timings_and_their_ratios(grid):
     assert ratios["singles_over_population"] == 2.0
     assert ratios["sb3_over_population"] == 31.5 / 11
     assert ratios["sb3_over_singles"] == 31.5 / 22
+    assert "sb3_best_over_population" not in ratios  # SB3 timed one way only
+    timings += [timing("sb3_one_process", s) for s in (40, 44, 42)]
+    ratios = grid.summarise(timings)["ratios_of_medians"]
+    assert ratios["sb3_one_process_over_sb3"] == 42 / 31.5
+    assert ratios["sb3_best_over_population"] == 31.5 / 11  # the lower of the two SB3 medians
+    timings = [t for t in timings if t["arrangement"] != "sb3"]
+    assert grid.summarise(timings)["ratios_of_medians"]["sb3_best_over_population"] == 42 / 11
 
 
 def test_the_docs_table_is_the_recorded_grid_benchmark(grid):
