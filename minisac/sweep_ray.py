@@ -291,12 +291,22 @@ class FolderSync:
         return (checkpoint, buffer)
 
     def _stage(self) -> tuple | None:
-        """Copy the folder to ``staging``; the checkpoint pair's stamps, or None to try again."""
+        """Copy the folder to ``staging``; the checkpoint pair's stamps, or None to try again.
+
+        ``atomic_save``'s temporary files (``*.tmp``) stay behind: train renames one into place
+        at any moment, and a copy that listed it would find it gone. A file that vanishes during
+        the copy all the same means train wrote meanwhile, so it is a try again, not an error.
+        """
         before = self._checkpoint_pair()
         if before is None:
             return None
         shutil.rmtree(self.staging, ignore_errors=True)
-        shutil.copytree(self.run_dir, self.staging)
+        try:
+            shutil.copytree(self.run_dir, self.staging, ignore=shutil.ignore_patterns("*.tmp"))
+        except shutil.Error as error:  # (source, destination, why) for each file not copied
+            if any(Path(source).exists() for source, _, _ in error.args[0]):
+                raise  # a file that is still there could not be copied: not train's doing
+            return None
         return before if self._checkpoint_pair() == before else None
 
     def push(self) -> bool:

@@ -120,6 +120,44 @@ def test_storage_holds_ordinary_run_folders_at_any_fsspec_uri(tmp_path):
     assert not store.is_folder(tmp_path / "out")
 
 
+def test_a_temporary_file_renamed_during_the_copy_is_a_try_again_not_a_dead_sync(
+    tmp_path, monkeypatch
+):
+    """The race the stress record at 14fa48d caught (docs/test-timing.md): ``atomic_save``
+    renamed ``checkpoint.pt.tmp`` into place while the sync copied the run folder, the copy had
+    listed the temporary file, ``copytree`` raised, and the sync thread died, so storage had no
+    checkpoint until the run ended. Here the temporary file goes away inside every copy, by
+    construction: it is not copied, and a file that vanishes mid-copy means "try again"."""
+    spec = write_spec(tmp_path / "s.toml", tmp_path / "out", [0], {"alpha": [0.2]})
+    plan = load_spec(spec).runs[0]
+    train(plan.config, stop_after=200)
+    temporary, log = plan.run_dir / "checkpoint.pt.tmp", plan.run_dir / "progress.csv"
+    copytree = shutil.copytree
+
+    def copy_while_train_writes(src, dst, *, vanishing, **options):
+        def copy(source, destination, **kw):
+            temporary.unlink(missing_ok=True)  # train's os.replace, between listing and copy
+            if Path(source) == vanishing:
+                vanishing.unlink()
+            return shutil.copy2(source, destination, **kw)
+
+        return copytree(src, dst, copy_function=copy, **options)
+
+    store = RunStore((tmp_path / "storage").as_uri())
+    sync = FolderSync(store, plan.name, plan.run_dir, save_buffer=True)
+    temporary.write_bytes(b"half a checkpoint")
+    monkeypatch.setattr(shutil, "copytree", lambda *a, **k: copy_while_train_writes(*a, vanishing=None, **k))  # fmt: skip
+    assert sync.push()  # the temporary file was never in the copy
+    assert "checkpoint.pt" in store.files(plan.name)
+    assert not [name for name in store.files(plan.name) if name.endswith(".tmp")]
+    log.write_text(log.read_text())  # changed, so that the next push copies it again
+    monkeypatch.setattr(shutil, "copytree", lambda *a, **k: copy_while_train_writes(*a, vanishing=log, **k))  # fmt: skip
+    assert sync.push() is False  # a file gone mid-copy: try again, not an exception
+    log.write_text("step\n")
+    monkeypatch.setattr(shutil, "copytree", copytree)
+    assert sync.push()
+
+
 def test_a_population_reaches_storage_and_resumes_from_it_in_a_fresh_folder(tmp_path):
     """What a Ray task does with a population (no Ray needed): fetch it from storage into a
     temporary folder, train it, send it back. Stopped at step 300, storage holds its
