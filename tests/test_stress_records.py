@@ -92,3 +92,20 @@ def repeat_minutes(governor_log: str) -> dict[str, list[float]]:
     for (start, loaded), (end, _) in pairwise(changes):
         windows["loaded" if loaded else "idle"].append((end - start) / 60)
     return windows
+
+
+def test_the_record_at_c893c82_after_the_fix_passed_every_repeat_it_holds():
+    """docs/test-timing.md: after the storage-sync fix every marked test passed in every repeat
+    of the record so far (it resumes towards 10 of each kind with ``tools/stress.py --resume``)."""
+    stress = record("stress-c893c82.json")
+    assert stress["commit"].startswith("c893c82") and stress["burners"] == 2
+    assert {kind: len(runs) for kind, runs in stress["runs"].items()} == {"idle": 5, "loaded": 5}
+    assert every_repeat_passed(stress["summary"])
+    for rows in stress["summary"].values():
+        assert len(rows) == 65 and set(SIGNAL_TESTS) <= set(rows)
+    assert "freezer" in stress["sessions"][0]["load_note"]
+    ray = {
+        kind: [stress["summary"][kind][test] for test in RAY_TESTS] for kind in ("idle", "loaded")
+    }
+    assert [min(r["min_s"] for r in ray[k]) for k in ray] == [37.2, 64.5]
+    assert [max(r["max_s"] for r in ray[k]) for k in ray] == [48.4, 86.3]
