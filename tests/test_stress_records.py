@@ -21,15 +21,26 @@ def every_repeat_passed(summary: dict) -> bool:
     return all(row["passed"] == row["runs"] for kind in summary.values() for row in kind.values())
 
 
+def record_at(commit: str, idle: int, loaded: int) -> dict:
+    """``stress-<commit>.json``, checked to be that commit's, beside two burners, with ``idle``
+    and ``loaded`` repeats."""
+    stress = record(f"stress-{commit}.json")
+    assert stress["commit"].startswith(commit) and stress["burners"] == 2
+    assert {kind: len(runs) for kind, runs in stress["runs"].items()} == {"idle": idle, "loaded": loaded}  # fmt: skip
+    return stress
+
+
+def ray_rows(stress: dict, kind: str) -> list[dict]:
+    """The two Ray tests' rows of one kind of repeat (passes, median, min and max seconds)."""
+    return [stress["summary"][kind][test] for test in RAY_TESTS]
+
+
 def test_the_record_at_ea99d77_passed_every_repeat_and_shows_the_ray_slowdown():
     """docs/test-timing.md: before the Ray nodes ran workers at nice 0, the two Ray tests took
     6 to 11 minutes each beside two burners, under a minute without them."""
-    stress = record("stress-ea99d77.json")
-    assert stress["commit"].startswith("ea99d77") and stress["burners"] == 2
-    assert {kind: len(runs) for kind, runs in stress["runs"].items()} == {"idle": 6, "loaded": 5}
+    stress = record_at("ea99d77", idle=6, loaded=5)
     assert every_repeat_passed(stress["summary"])
-    loaded = [stress["summary"]["loaded"][test] for test in RAY_TESTS]
-    idle = [stress["summary"]["idle"][test] for test in RAY_TESTS]
+    loaded, idle = ray_rows(stress, "loaded"), ray_rows(stress, "idle")
     assert round(min(r["min_s"] for r in loaded) / 60) == 6
     assert round(max(r["max_s"] for r in loaded) / 60) == 11
     assert max(r["max_s"] for r in idle) < 60
@@ -52,9 +63,7 @@ def test_the_record_at_14fa48d_caught_the_storage_sync_race_once_in_six_loaded_r
     """docs/test-timing.md: at 14fa48d every marked test passed all 6 idle and 6 loaded repeats
     but one, the two-node Ray fault test, which failed once loaded: a worker's storage sync had
     died (the race fixed after it), so its run's checkpoint never reached storage while held."""
-    stress = record("stress-14fa48d.json")
-    assert stress["commit"].startswith("14fa48d") and stress["burners"] == 2
-    assert {kind: len(runs) for kind, runs in stress["runs"].items()} == {"idle": 6, "loaded": 6}
+    stress = record_at("14fa48d", idle=6, loaded=6)
     failed = {
         (kind, test)
         for kind, rows in stress["summary"].items()
@@ -67,7 +76,7 @@ def test_the_record_at_14fa48d_caught_the_storage_sync_race_once_in_six_loaded_r
     for rows in stress["summary"].values():
         assert len(rows) == 65 and set(SIGNAL_TESTS) <= set(rows)
     assert "freezer" in stress["sessions"][0]["load_note"]
-    ray_idle = [stress["summary"]["idle"][test] for test in RAY_TESTS]
+    ray_idle = ray_rows(stress, "idle")
     assert round(min(r["min_s"] for r in ray_idle)) == 37 and round(max(r["max_s"] for r in ray_idle)) == 55  # fmt: skip
     minutes = repeat_minutes((STRESS / "stress-14fa48d.governor.log").read_text())
     assert [round(min(m), 1) for m in minutes.values()] == [3.8, 6.5]
@@ -97,15 +106,11 @@ def repeat_minutes(governor_log: str) -> dict[str, list[float]]:
 def test_the_record_at_c893c82_after_the_fix_passed_every_repeat_it_holds():
     """docs/test-timing.md: after the storage-sync fix every marked test passed in every repeat
     of the record so far (it resumes towards 10 of each kind with ``tools/stress.py --resume``)."""
-    stress = record("stress-c893c82.json")
-    assert stress["commit"].startswith("c893c82") and stress["burners"] == 2
-    assert {kind: len(runs) for kind, runs in stress["runs"].items()} == {"idle": 5, "loaded": 5}
+    stress = record_at("c893c82", idle=5, loaded=5)
     assert every_repeat_passed(stress["summary"])
     for rows in stress["summary"].values():
         assert len(rows) == 65 and set(SIGNAL_TESTS) <= set(rows)
     assert "freezer" in stress["sessions"][0]["load_note"]
-    ray = {
-        kind: [stress["summary"][kind][test] for test in RAY_TESTS] for kind in ("idle", "loaded")
-    }
+    ray = {kind: ray_rows(stress, kind) for kind in ("idle", "loaded")}
     assert [min(r["min_s"] for r in ray[k]) for k in ray] == [37.2, 64.5]
     assert [max(r["max_s"] for r in ray[k]) for k in ray] == [48.4, 86.3]
