@@ -89,13 +89,19 @@ alpha = ["auto", 0.0]
 }
 
 
+def shape(arrangement: str, workers: int) -> tuple[int, int]:
+    """(worker processes at a time, torch threads per run): each arrangement fills the W cores
+    (``workers``), with W processes of one thread, or, in ``sb3_one_process``, one of W."""
+    return (1, workers) if arrangement == "sb3_one_process" else (workers, 1)
+
+
 def arrangement_command(arrangement: str, spec: Path, workers: int, sb3_python: str) -> list:
     """The command line that runs every run of ``spec`` in the given arrangement."""
+    processes = str(shape(arrangement, workers)[0])
     if arrangement in SB3_ARRANGEMENTS:
-        workers = 1 if arrangement == "sb3_one_process" else workers
-        return [sb3_python, str(BENCH / "sb3_train.py"), "--spec", str(spec), "--workers", str(workers)]  # fmt: skip
+        return [sb3_python, str(BENCH / "sb3_train.py"), "--spec", str(spec), "--workers", processes]  # fmt: skip
     population = "on" if arrangement == "population" else "off"
-    return [sys.executable, "-m", "minisac", "sweep", str(spec), "--workers", str(workers), "--population", population]  # fmt: skip
+    return [sys.executable, "-m", "minisac", "sweep", str(spec), "--workers", processes, "--population", population]  # fmt: skip
 
 
 def run_killing_group_on_timeout(command: list, timeout: float, env: dict) -> str:
@@ -143,17 +149,11 @@ def last_returns(spec: Path) -> dict[str, float] | None:
     return {name: float(t["mean_return"][-1]) for name, t in tables.items()}
 
 
-def threads_per_run(arrangement: str, workers: int) -> int:
-    """Torch threads of each run: one, but ``workers`` for the one run at a time of
-    ``sb3_one_process``, so that every arrangement has the same cores."""
-    return workers if arrangement == "sb3_one_process" else 1
-
-
 def time_arrangement(arrangement: str, grid: str, steps: int, args, root: Path) -> dict:
     """One timing: the arrangement's process on a fresh copy of ``grid``'s spec."""
     folder = Path(tempfile.mkdtemp(prefix=f"{grid}_{arrangement}_", dir=root))
     spec = folder / "spec.toml"
-    threads = threads_per_run(arrangement, args.workers)
+    threads = shape(arrangement, args.workers)[1]
     spec.write_text(GRIDS[grid].format(steps=steps, out=folder / "out", threads=threads))
     command = arrangement_command(arrangement, spec, args.workers, args.sb3_python)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MUJOCO_GL": "egl"}
@@ -212,7 +212,7 @@ COLUMNS = {
     "population": "minisac populations, s",
     "singles": "minisac single runs, s",
     "sb3": "SB3 single runs, s",
-    "sb3_one_process": "SB3 one run at a time, 2 threads, s",
+    "sb3_one_process": "SB3 one run at a time, {workers} threads, s",
 }
 RATIO_COLUMNS = {
     "sb3_over_population": "SB3 / populations",
@@ -238,7 +238,8 @@ def markdown_table(record: dict) -> str:
 
     timed = [a for a in ARRANGEMENTS if a in record["settings"]["arrangements"]]
     ratios = [k for k in RATIO_COLUMNS if k in next(iter(record["grids"].values()))["summary"]["ratios_of_medians"]]  # fmt: skip
-    header = ["grid", "runs × steps", *(COLUMNS[a] for a in timed), *(RATIO_COLUMNS[k] for k in ratios)]  # fmt: skip
+    columns = [COLUMNS[a].format(workers=record["settings"]["workers"]) for a in timed]
+    header = ["grid", "runs × steps", *columns, *(RATIO_COLUMNS[k] for k in ratios)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for grid, result in record["grids"].items():
         summary = result["summary"]

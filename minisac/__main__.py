@@ -411,11 +411,11 @@ def _write_provenance(path, argv: list[str]) -> None:
     import datetime
     import shlex
 
-    from minisac.runio import git_commit
+    from minisac.runio import git_description
 
     date = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     command = shlex.join(["python", "-m", "minisac", *argv])
-    path.write_text(f"{date}  git {git_commit()}  {command}\n")
+    path.write_text(f"{date}  git {git_description()}  {command}\n")
 
 
 # ----------------------------------------------------------------------------------------------

@@ -2,8 +2,10 @@
 
 A run folder holds::
 
-    config.json      every setting, package version, git commit, command line, date, machine
-    COMMAND.txt      the command line, seed, git commit and date, for people (a line per resume)
+    config.json      every setting, package version, git commit (and git_dirty: whether the
+                     package's code differed from it), command line, date, machine
+    COMMAND.txt      the command line, seed, git commit (marked "with uncommitted changes" when
+                     git_dirty) and date, for people (a line per resume)
     progress.csv     one row per finished training episode
     eval.csv         one row per evaluation
     checkpoint.pt    agent + optimisers + RNG states + counters (written at episode ends)
@@ -48,16 +50,45 @@ def package_version() -> str | None:
         return None
 
 
-def git_commit() -> str | None:
-    """The commit of the checkout minisac is imported from (None outside a git checkout)."""
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+CODE_PATHS = ("minisac", "pyproject.toml")  # the code a run's provenance vouches for
+TEMPORARY_SUFFIX = ".tmp"  # atomic_save's half-written files; syncs and copies leave them out
+
+
+def _git(*args: str) -> str | None:
+    """``git args`` in the checkout minisac is imported from: its stdout, or None on failure."""
     try:
-        root = Path(__file__).resolve().parent.parent
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5
+            ["git", *args], cwd=PACKAGE_ROOT, capture_output=True, text=True, timeout=5
         )
-        return out.stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def git_commit() -> str | None:
+    """The commit of the checkout minisac is imported from (None outside a git checkout).
+
+    It names the code that ran only if :func:`git_dirty` is False.
+    """
+    return _git("rev-parse", "HEAD") or None
+
+
+def git_dirty() -> bool | None:
+    """Whether the package's code (``CODE_PATHS``) differs from :func:`git_commit`.
+
+    Modified, staged and untracked files all count. None outside a git checkout.
+    """
+    status = _git("status", "--porcelain", "--", *CODE_PATHS)
+    return None if status is None else bool(status)
+
+
+def git_description() -> str:
+    """The commit for a provenance line, marked when the code that ran was not committed."""
+    commit = git_commit()
+    if commit is None:
+        return "unknown"
+    return f"{commit} (with uncommitted changes)" if git_dirty() else commit
 
 
 def config_record(settings: dict, command: list[str] | None) -> dict:
@@ -71,6 +102,7 @@ def config_record(settings: dict, command: list[str] | None) -> dict:
         "minisac_version": package_version(),
         "torch_version": torch.__version__,
         "git_commit": git_commit(),
+        "git_dirty": git_dirty(),  # True: the code that ran is not the commit's
         "command": command if command is not None else sys.argv,
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "machine": machine_info(),
@@ -95,7 +127,8 @@ def write_command_file(
     lines = [
         shlex.join(str(part) for part in record["command"]),
         f"seed: {record['seed']}",
-        f"git commit: {record['git_commit']}",
+        f"git commit: {record['git_commit']}"
+        + (" (with uncommitted changes)" if record.get("git_dirty") else ""),
         f"date: {record['date']}",
     ]
     if resumed_at is None or not path.exists():
@@ -111,7 +144,7 @@ def write_command_file(
 # ----------------------------------------------------------------------------------------------
 def atomic_save(obj: Any, path: Path) -> None:
     """``torch.save`` to ``path`` through a temporary file, so ``path`` is never half-written."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp = path.with_suffix(path.suffix + TEMPORARY_SUFFIX)
     torch.save(obj, tmp)
     os.replace(tmp, path)
 

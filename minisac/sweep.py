@@ -88,7 +88,7 @@ from minisac.population_train import (
     check_population_configs,
     train_population,
 )
-from minisac.runio import git_commit, read_csv
+from minisac.runio import git_description, read_csv
 from minisac.sac import SACConfig, parse_alpha
 from minisac.train import STOP_AT_EPISODE_END, STOP_NOW, TrainConfig, train
 
@@ -926,7 +926,7 @@ def write_provenance(sweep: Sweep, command: list[str]) -> None:
     shutil.copyfile(sweep.spec_path, sweep.out / f"spec{sweep.spec_path.suffix}")
     date = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     with (sweep.out / "COMMAND.txt").open("a") as f:
-        f.write(f"{date}  git {git_commit() or 'unknown'}  {shlex.join(command)}\n")
+        f.write(f"{date}  git {git_description()}  {shlex.join(command)}\n")
 
 
 def run_sweep(

@@ -57,6 +57,7 @@ import fsspec
 import minisac
 from minisac import faults
 from minisac.population_train import POPULATION_CHECKPOINT
+from minisac.runio import BUFFER, CHECKPOINT, TEMPORARY_SUFFIX
 from minisac.sweep import (
     PopulationGroup,
     RunOutcome,
@@ -74,7 +75,6 @@ from minisac.train import STOP_AT_EPISODE_END, TrainConfig
 MAX_RETRIES = 3  # attempts after a lost worker or node, each resuming from the last checkpoint
 READ_EVERY = 20  # steps between two reads of the sweep's stop level by a run (one remote call)
 RAY_MISSING = "--backend ray needs Ray, an optional extra: pip install 'minisac[ray]'"
-CHECKPOINT, BUFFER = "checkpoint.pt", "buffer.pt"
 PARTIAL = ".uploading"  # suffix of a file being written to storage
 
 
@@ -293,16 +293,18 @@ class FolderSync:
     def _stage(self) -> tuple | None:
         """Copy the folder to ``staging``; the checkpoint pair's stamps, or None to try again.
 
-        ``atomic_save``'s temporary files (``*.tmp``) stay behind: train renames one into place
-        at any moment, and a copy that listed it would find it gone. A file that vanishes during
-        the copy all the same means train wrote meanwhile, so it is a try again, not an error.
+        ``atomic_save``'s temporary files (``*.tmp``, ``runio.TEMPORARY_SUFFIX``) stay behind:
+        train renames one into place at any moment, and a copy that listed it would find it
+        gone. A file that vanishes during the copy all the same means train wrote meanwhile, so
+        it is a try again, not an error.
         """
         before = self._checkpoint_pair()
         if before is None:
             return None
         shutil.rmtree(self.staging, ignore_errors=True)
         try:
-            shutil.copytree(self.run_dir, self.staging, ignore=shutil.ignore_patterns("*.tmp"))
+            temporary = shutil.ignore_patterns("*" + TEMPORARY_SUFFIX)
+            shutil.copytree(self.run_dir, self.staging, ignore=temporary)
         except shutil.Error as error:  # (source, destination, why) for each file not copied
             if any(Path(source).exists() for source, _, _ in error.args[0]):
                 raise  # a file that is still there could not be copied: not train's doing

@@ -91,7 +91,7 @@ def test_the_arrangements_run_the_sweep_and_sb3_commands(grid):
     assert off[-1] == "off"
     assert sb3[0] == "py" and sb3[1].endswith("sb3_train.py") and sb3[-2:] == ["--workers", "2"]
     assert serial[:-1] == sb3[:-1] and serial[-1] == "1"  # one run at a time ...
-    threads = {a: grid.threads_per_run(a, 2) for a in grid.ARRANGEMENTS}
+    threads = {a: grid.shape(a, 2)[1] for a in grid.ARRANGEMENTS}
     assert threads == {"population": 1, "singles": 1, "sb3": 1, "sb3_one_process": 2}  # ... on 2
 
 

@@ -2,12 +2,14 @@
 
 import json
 import math
+import subprocess
 
 import numpy as np
 import pytest
 import torch
 
 import minisac.machine
+import minisac.runio
 from minisac.machine import default_threads, instruction_set_level, machine_info
 from minisac.runio import (
     CsvLog,
@@ -90,6 +92,41 @@ def test_config_record_and_command_file(tmp_path):
     assert lines[4].startswith("resumed at step 300: python -m x") and lines[4].endswith(
         "; buffer: restored"
     )
+
+
+def _commit_all(repo):
+    for command in (["add", "-A"], ["commit", "-qm", "c"]):
+        identity = ["-c", "user.name=t", "-c", "user.email=t@example.org"]
+        subprocess.run(["git", *identity, *command], cwd=repo, check=True, capture_output=True)
+
+
+def test_git_dirty_marks_package_code_that_is_not_the_commits(tmp_path, monkeypatch):
+    """The commit named beside a run vouches for its code only when git_dirty() is False."""
+    monkeypatch.setenv("GIT_CEILING_DIRECTORIES", str(tmp_path.parent))  # no repo above
+    subprocess.run(["git", "init", "-q", str(tmp_path / "repo")], check=True)
+    repo = tmp_path / "repo"
+    (repo / "minisac").mkdir()
+    (repo / "minisac/train.py").write_text("STEPS = 1\n")
+    _commit_all(repo)
+    monkeypatch.setattr(minisac.runio, "PACKAGE_ROOT", repo)
+    commit = minisac.runio.git_commit()
+    assert len(commit) == 40 and minisac.runio.git_dirty() is False
+    (repo / "results").mkdir()
+    (repo / "results/eval.csv").write_text("step\n")  # a run's outputs are not its code
+    assert minisac.runio.git_dirty() is False and minisac.runio.git_description() == commit
+    (repo / "minisac/train.py").write_text("STEPS = 2\n")  # an edit not committed
+    assert minisac.runio.git_description() == f"{commit} (with uncommitted changes)"
+    record = config_record({"seed": 0}, ["python"])
+    assert record["git_commit"] == commit and record["git_dirty"] is True
+    write_command_file(tmp_path / "COMMAND.txt", record, resumed_at=None)
+    line = (tmp_path / "COMMAND.txt").read_text().splitlines()[2]
+    assert line == f"git commit: {commit} (with uncommitted changes)"
+    _commit_all(repo)
+    (repo / "minisac/new_module.py").write_text("")  # a file git does not track yet
+    assert minisac.runio.git_dirty() is True and minisac.runio.git_commit() != commit
+    monkeypatch.setattr(minisac.runio, "PACKAGE_ROOT", tmp_path)  # not a checkout
+    assert minisac.runio.git_commit() is None and minisac.runio.git_dirty() is None
+    assert minisac.runio.git_description() == "unknown"
 
 
 # ----------------------------------------------------------------------------------------------

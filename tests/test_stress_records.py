@@ -88,19 +88,32 @@ def repeat_minutes(governor_log: str) -> dict[str, list[float]]:
 
     Each line is ``HH:MM:SS STATE (burners=N)``, written when the state changes (and once more
     when the governor restarts). A loaded repeat runs from a line with two burners to the next
-    line with none; an idle one the other way round. The log's last window (idle, after the
-    last loaded repeat) is the end of the run, not a repeat.
+    line with none; an idle one the other way round. A line that begins with ``#`` starts a
+    new session of the run (a ``--resume``): no window spans it. A session's last window
+    (idle, after its last loaded repeat) is the end of that session, not a repeat.
     """
-    marks = []  # (seconds since midnight, loaded?)
-    for line in governor_log.splitlines():
-        clock, _, burners = line.split()
-        h, m, s = (int(part) for part in clock.split(":"))
-        marks.append((3600 * h + 60 * m + s, burners == "(burners=2)"))
-    changes = [marks[0]] + [b for a, b in pairwise(marks) if a[1] != b[1]]
     windows = {"idle": [], "loaded": []}
-    for (start, loaded), (end, _) in pairwise(changes):
-        windows["loaded" if loaded else "idle"].append((end - start) / 60)
+    for session in _sessions(governor_log):
+        marks = []  # (seconds since midnight, loaded?)
+        for line in session:
+            clock, _, burners = line.split()
+            h, m, s = (int(part) for part in clock.split(":"))
+            marks.append((3600 * h + 60 * m + s, burners == "(burners=2)"))
+        changes = [marks[0]] + [b for a, b in pairwise(marks) if a[1] != b[1]]
+        for (start, loaded), (end, _) in pairwise(changes):
+            windows["loaded" if loaded else "idle"].append((end - start) / 60)
     return windows
+
+
+def _sessions(governor_log: str) -> list[list[str]]:
+    """The log's lines, cut into sessions at each ``#`` line."""
+    sessions = [[]]
+    for line in governor_log.splitlines():
+        if line.startswith("#"):
+            sessions.append([])
+        else:
+            sessions[-1].append(line)
+    return [lines for lines in sessions if lines]
 
 
 def test_the_record_at_c893c82_after_the_fix_passed_every_repeat_it_holds():

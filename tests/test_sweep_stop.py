@@ -150,7 +150,6 @@ def test_a_temporary_file_renamed_during_the_copy_is_a_try_again_not_a_dead_sync
     assert sync.push()  # the temporary file was never in the copy
     assert "checkpoint.pt" in store.files(plan.name)
     assert not [name for name in store.files(plan.name) if name.endswith(".tmp")]
-    log.write_text(log.read_text())  # changed, so that the next push copies it again
     monkeypatch.setattr(shutil, "copytree", lambda *a, **k: copy_while_train_writes(*a, vanishing=log, **k))  # fmt: skip
     assert sync.push() is False  # a file gone mid-copy: try again, not an exception
     log.write_text("step\n")
