@@ -116,14 +116,21 @@ def _sessions(governor_log: str) -> list[list[str]]:
     return [lines for lines in sessions if lines]
 
 
-def test_the_record_at_c893c82_after_the_fix_passed_every_repeat_it_holds():
-    """docs/test-timing.md: after the storage-sync fix every marked test passed in every repeat
-    of the record so far (it resumes towards 10 of each kind with ``tools/stress.py --resume``)."""
-    stress = record_at("c893c82", idle=5, loaded=5)
+def test_the_record_at_c893c82_after_the_fix_passed_all_ten_idle_and_ten_loaded_repeats():
+    """docs/test-timing.md: after the storage-sync fix every marked test passed in all 10 idle
+    and 10 loaded repeats, made in two sessions (the second a ``tools/stress.py --resume``),
+    both with the freezer governor, whose log gives each repeat's length."""
+    stress = record_at("c893c82", idle=10, loaded=10)
     assert every_repeat_passed(stress["summary"])
     for rows in stress["summary"].values():
         assert len(rows) == 65 and set(SIGNAL_TESTS) <= set(rows)
-    assert "freezer" in stress["sessions"][0]["load_note"]
+        assert all(row["runs"] == 10 for row in rows.values())
+    assert len(stress["sessions"]) == 2
+    assert all("freezer" in session["load_note"] for session in stress["sessions"])
     ray = {kind: ray_rows(stress, kind) for kind in ("idle", "loaded")}
-    assert [min(r["min_s"] for r in ray[k]) for k in ray] == [37.2, 64.5]
-    assert [max(r["max_s"] for r in ray[k]) for k in ray] == [48.4, 86.3]
+    assert [min(r["min_s"] for r in ray[k]) for k in ray] == [33.7, 64.5]
+    assert [max(r["max_s"] for r in ray[k]) for k in ray] == [48.4, 140.9]
+    minutes = repeat_minutes((STRESS / "stress-c893c82.governor.log").read_text())
+    assert {kind: len(m) for kind, m in minutes.items()} == {"idle": 10, "loaded": 10}
+    assert [round(min(m), 1) for m in minutes.values()] == [3.6, 6.3]
+    assert [round(max(m), 1) for m in minutes.values()] == [4.9, 10.9]
