@@ -189,6 +189,7 @@ class _PopulationRun:
     ended: np.ndarray | None = None  # (N,) episodes that ended this step, not yet reset
     progress: list[CsvLog] = field(default_factory=list)
     evals: list[CsvLog] = field(default_factory=list)
+    eval_agents: list[SAC] = field(default_factory=list)  # (N,) built at the first evaluation
 
     @property
     def n(self) -> int:
@@ -474,11 +475,24 @@ def _learn(run: _PopulationRun) -> None:
         run.tallies.add_update(stats)
 
 
+def _evaluation_agents(run: _PopulationRun) -> list[SAC]:
+    """Every member as a single :class:`SAC` holding its networks of this step.
+
+    Built once (:func:`member_agent`) and then reloaded at each evaluation: building a SAC
+    costs far more than copying its weights in, and the copy acts exactly as a fresh one.
+    """
+    if not run.eval_agents:
+        run.eval_agents = [member_agent(run.agent, k) for k in range(run.n)]
+        return run.eval_agents
+    for k, single in enumerate(run.eval_agents):
+        single.load_state_dict(run.agent.member_network_state(k))
+    return run.eval_agents
+
+
 def _evaluate_all(run: _PopulationRun) -> None:
     """Every member's deterministic evaluation (seeds seed_k + EVAL_SEED_OFFSET + i)."""
     first = run.configs[0]
-    for k, cfg in enumerate(run.configs):
-        agent = member_agent(run.agent, k)
+    for k, (cfg, agent) in enumerate(zip(run.configs, _evaluation_agents(run), strict=True)):
         result = run_episodes(
             agent, cfg.env_id, first.eval_episodes, cfg.seed + EVAL_SEED_OFFSET, cfg.env_kwargs
         )

@@ -17,12 +17,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from minisac.faults import Gate
 from minisac.population_train import (
     POPULATION_CHECKPOINT,
+    _build,
+    _evaluation_agents,
+    member_agent,
     member_configs,
     train_population,
 )
@@ -50,6 +54,28 @@ def tiny(out: Path, steps: int = 600, **kw) -> TrainConfig:
 def rows(path: Path) -> list[dict]:
     with path.open() as f:
         return [{k: v for k, v in r.items() if k != "time_s"} for r in csv.DictReader(f)]
+
+
+def test_evaluation_agents_are_built_once_and_then_act_as_freshly_built_members(tmp_path):
+    """An evaluation reloads the agents the first one built: they must act bit for bit as
+    members built afresh from the population's networks of that step."""
+    run = _build(member_configs(tiny(tmp_path / "pop", seed=3), 2), tmp_path / "pop")
+    observations = np.random.default_rng(0).normal(size=(20, run.agent.obs_dim)).astype(np.float32)  # fmt: skip
+
+    def actions(agent) -> np.ndarray:  # (20, act_dim), deterministic: tanh(mean)
+        return np.stack([agent.act(o, deterministic=True) for o in observations])
+
+    first = _evaluation_agents(run)
+    before = [actions(agent) for agent in first]
+    with torch.no_grad():
+        for parameter in run.agent.actor.parameters():  # as updates would change them
+            parameter.add_(0.05 * torch.randn_like(parameter))
+    again = _evaluation_agents(run)
+    assert [id(agent) for agent in again] == [id(agent) for agent in first]
+    for k, reloaded in enumerate(again):
+        assert not np.array_equal(actions(reloaded), before[k])  # it holds the new networks
+        assert np.array_equal(actions(reloaded), actions(member_agent(run.agent, k)))
+    run.close()
 
 
 def test_members_write_single_run_folders_that_evaluate_reads(tmp_path):
