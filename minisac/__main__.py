@@ -188,8 +188,9 @@ def config_from_args(args: argparse.Namespace):
 @contextlib.contextmanager
 def sigterm_as_ctrl_c():
     """While training, SIGTERM (``kill``, ``docker stop``, a batch system's time limit) does what
-    the first Ctrl-C does: the run stops at the end of its episode with a checkpoint. The
-    handler raises SIGINT, so that train's own SIGINT handler decides what happens."""
+    the first Ctrl-C does: the run (or, in ``sweep``, every run) stops at the end of its episode
+    with a checkpoint. The handler raises SIGINT, so that the SIGINT handler of train (or of
+    the sweep) decides what happens."""
 
     def forward(signum, frame) -> None:
         signal.raise_signal(signal.SIGINT)
@@ -378,7 +379,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     backend = sweep_backend(args)
     command = ["python", "-m", "minisac", *sys.argv[1:]]
     try:
-        outcomes = run_sweep(sweep, command=command, backend=backend)
+        with sigterm_as_ctrl_c():  # else `kill` ends the sweep and leaves its workers running
+            outcomes = run_sweep(sweep, command=command, backend=backend)
     except KeyboardInterrupt:
         print("interrupted; run the same command again to resume.", file=sys.stderr)
         return 130

@@ -33,8 +33,9 @@ is saved as a single run saves it, by its generator's state at an episode end: s
 population checkpoints at the first step at or after each multiple on which EVERY member's
 episode ends (always the case for fixed-length episodes; envs that terminate early may wait
 long). A resumed population continues as the uninterrupted one would, bit for bit on the same
-machine and thread count; its CSVs are cut On the command line a Ctrl-C (or SIGTERM) stops the population at the next step that can
-take a checkpoint, with one (:class:`CtrlC`); a second one stops it at once.
+machine and thread count; its CSVs are cut back to the checkpoint's step. On the command line
+a Ctrl-C (or SIGTERM) stops the population at the next step that can take a checkpoint, with
+one (:class:`CtrlC`); a second one stops it at once.
 
 **Random numbers.** Member k's generator ``numpy.random.default_rng(seed_k)`` draws its
 warm-up actions and its minibatch rows; its environment's first reset takes ``seed_k``.

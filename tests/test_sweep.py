@@ -3,6 +3,7 @@
 import csv
 import dataclasses
 import json
+import signal
 import sys
 
 import numpy as np
@@ -406,3 +407,28 @@ def test_storage_is_for_the_ray_backend(tmp_path, capsys):
     assert info.value.code == 2
     assert "--storage is for --backend ray" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_sigterm_stops_a_sweep_as_its_first_ctrl_c_does(tmp_path, monkeypatch):
+    """``kill`` (SIGTERM) must reach the sweep's Ctrl-C handler, not end the sweep's process and
+    leave its worker processes (in process groups of their own) training on. The signal is
+    raised in this process, inside a stand-in for the sweep: no process is started or killed."""
+    path = write_spec(tmp_path / "s.toml", tiny_spec(tmp_path / "out", {"alpha": [0.2]}))
+    levels = []
+
+    def sweep_sent_sigterm(sweep, command, backend):
+        with minisac.sweep.SweepInterrupt() as interrupt:
+            signal.raise_signal(signal.SIGTERM)
+            levels.append(interrupt.level)
+        return []
+
+    def without_the_command(signum, frame):  # SIGTERM here would otherwise end the process
+        raise AssertionError("SIGTERM did not become the sweep's Ctrl-C")
+
+    monkeypatch.setattr(minisac.sweep, "run_sweep", sweep_sent_sigterm)
+    previous = signal.signal(signal.SIGTERM, without_the_command)
+    try:
+        assert main(["sweep", str(path)]) == 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert levels == [1]  # the first Ctrl-C's level: stop at the episode's end, checkpointed
