@@ -177,3 +177,39 @@ def test_the_docs_table_is_the_recorded_grid_benchmark(grid):
             assert f"{pendulum[repeat, slow] / pendulum[repeat, 'population']:.2f}×" in docs
     singles = [f"{pendulum[r, 'singles']:.0f}" for r in (2, 1, 0)]  # the loaded repeat, then two
     assert f"({singles[0]} s against {singles[1]} and {singles[2]} s" in docs
+
+
+def test_the_docs_table_of_both_sb3_arrangements_is_its_record_and_the_goal_is_not_reached(grid):
+    """docs/benchmarks.md's second grid table is bench/results_population_grid_sb3_arrangements
+    .json's; the prose's findings hold in it: SB3's best arrangement is two processes of one
+    thread (the faster of the two in every repeat), and the issue's goal (SB3's best / populations
+    >= 3, singles / populations >= 2) is not reached."""
+    record = json.loads((BENCH / "results_population_grid_sb3_arrangements.json").read_text())
+    docs = (BENCH.parent / "docs" / "benchmarks.md").read_text()
+    for line in grid.markdown_table(record).splitlines():
+        assert line in docs, f"docs/benchmarks.md lacks the recorded row {line!r}"
+    assert record["commit"][:7] in docs and not record["uncommitted_changes"]
+    assert record["settings"]["arrangements"] == list(grid.ARRANGEMENTS)
+    assert record["settings"]["repeats"] == 3 and list(record["grids"]) == ["pendulum"]
+    timings = record["grids"]["pendulum"]["timings"]
+    assert len(timings) == 12 and all(t["outcome"] == "ok" for t in timings)
+    seconds = {(t["repeat"], t["arrangement"]): t["seconds"] for t in timings}
+    for repeat in range(3):
+        assert seconds[repeat, "sb3"] < seconds[repeat, "sb3_one_process"]
+        assert seconds[repeat, "population"] < seconds[repeat, "singles"] < seconds[repeat, "sb3"]
+    ratios = record["grids"]["pendulum"]["summary"]["ratios_of_medians"]
+    assert ratios["sb3_best_over_population"] == ratios["sb3_over_population"] < 3
+    assert ratios["singles_over_population"] < 2
+    assert f"({ratios['sb3_one_process_over_sb3']:.2f}× the median)" in docs
+    for slow in ("sb3", "singles"):  # the ratios within each repeat, as the prose gives them
+        within = [f"{seconds[r, slow] / seconds[r, 'population']:.2f}×" for r in range(3)]
+        assert f"({within[0]}, {within[1]} and {within[2]} within repeats" in docs or (
+            f"({within[0]}, {within[1]}, {within[2]})" in docs
+        )
+    earlier = json.loads((BENCH / "results_population_grid.json").read_text())
+    then = earlier["grids"]["pendulum"]["summary"]
+    now = record["grids"]["pendulum"]["summary"]
+    slower = [now[a]["median_s"] / then[a]["median_s"] for a in ("population", "singles", "sb3")]
+    assert f"by a similar factor of {min(slower):.2f}–{max(slower):.2f}" in docs
+    for arrangement in ("population", "singles", "sb3"):
+        assert f"{now[arrangement]['median_s']:.0f} s against {then[arrangement]['median_s']:.0f} s" in docs  # fmt: skip
