@@ -53,6 +53,7 @@ def package_version() -> str | None:
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 CODE_PATHS = ("minisac", "pyproject.toml")  # the code a run's provenance vouches for
 TEMPORARY_SUFFIX = ".tmp"  # atomic_save's half-written files; syncs and copies leave them out
+UNCOMMITTED = " (with uncommitted changes)"  # after a commit that does not name the code that ran
 
 
 def _git(*args: str) -> str | None:
@@ -88,7 +89,7 @@ def git_description() -> str:
     commit = git_commit()
     if commit is None:
         return "unknown"
-    return f"{commit} (with uncommitted changes)" if git_dirty() else commit
+    return commit + UNCOMMITTED if git_dirty() else commit
 
 
 def config_record(settings: dict, command: list[str] | None) -> dict:
@@ -127,8 +128,7 @@ def write_command_file(
     lines = [
         shlex.join(str(part) for part in record["command"]),
         f"seed: {record['seed']}",
-        f"git commit: {record['git_commit']}"
-        + (" (with uncommitted changes)" if record.get("git_dirty") else ""),
+        f"git commit: {record['git_commit']}" + (UNCOMMITTED if record.get("git_dirty") else ""),
         f"date: {record['date']}",
     ]
     if resumed_at is None or not path.exists():

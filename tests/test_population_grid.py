@@ -201,11 +201,12 @@ def test_the_docs_table_of_both_sb3_arrangements_is_its_record_and_the_goal_is_n
     assert ratios["sb3_best_over_population"] == ratios["sb3_over_population"] < 3
     assert ratios["singles_over_population"] < 2
     assert f"({ratios['sb3_one_process_over_sb3']:.2f}× the median)" in docs
-    for slow in ("sb3", "singles"):  # the ratios within each repeat, as the prose gives them
-        within = [f"{seconds[r, slow] / seconds[r, 'population']:.2f}×" for r in range(3)]
-        assert f"({within[0]}, {within[1]} and {within[2]} within repeats" in docs or (
-            f"({within[0]}, {within[1]}, {within[2]})" in docs
-        )
+    within = {  # the ratios within each repeat, as the prose gives them
+        slow: [f"{seconds[r, slow] / seconds[r, 'population']:.2f}×" for r in range(3)]
+        for slow in ("sb3", "singles")
+    }
+    assert "({}, {} and {} within repeats 0, 1 and 2)".format(*within["sb3"]) in docs
+    assert "({}, {}, {})".format(*within["singles"]) in docs
     earlier = json.loads((BENCH / "results_population_grid.json").read_text())
     then = earlier["grids"]["pendulum"]["summary"]
     now = record["grids"]["pendulum"]["summary"]
